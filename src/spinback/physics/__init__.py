@@ -1,0 +1,40 @@
+"""Ball physics: parameters, flight with events, table and racket rebounds, typed outcomes.
+
+Pure, batched functions over ``(N, 3)`` arrays; SI units; the world frame of physics.md §0.
+Imports nothing else of spinback.
+"""
+
+from spinback.physics.contact import (
+    alpha_beta_from_normal,
+    approaches_racket,
+    normal_from_alpha_beta,
+    racket_rebound,
+    racket_rotation,
+    table_rebound,
+)
+from spinback.physics.flight import (
+    FlightResult,
+    FlightStatus,
+    PhysicsError,
+    acceleration,
+    fly,
+    integrate,
+)
+from spinback.physics.params import BallParams, Table
+
+__all__ = [
+    "BallParams",
+    "FlightResult",
+    "FlightStatus",
+    "PhysicsError",
+    "Table",
+    "acceleration",
+    "alpha_beta_from_normal",
+    "approaches_racket",
+    "fly",
+    "integrate",
+    "normal_from_alpha_beta",
+    "racket_rebound",
+    "racket_rotation",
+    "table_rebound",
+]

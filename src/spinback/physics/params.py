@@ -1,0 +1,183 @@
+"""Physical parameters of the ball, the table and the net, in SI units.
+
+Every coefficient of the model lives here, in frozen dataclasses with the paper's Table 1 as
+defaults. Units are stated once: m, kg, s, rad/s; coefficients are dimensionless unless noted.
+
+World frame (physics.md §0): origin at the centre of the table surface, z up (surface at z = 0),
+y along the long side; the robot's end line is y = +1.37 m, the serving end y = -1.37 m, so
+incoming balls travel toward +y and returns toward -y. x = y × z. Every position is the ball
+centre; spin is in rad/s, world frame, right-hand rule.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = ["BallParams", "Table"]
+
+
+def _check_finite(obj: Any) -> None:
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if isinstance(value, float | int) and not math.isfinite(value):
+            raise ValueError(f"{type(obj).__name__}.{f.name} must be finite, got {value!r}")
+
+
+@dataclass(frozen=True)
+class BallParams:
+    """Ball, aerodynamic and rebound coefficients (Table 1 of the paper by default).
+
+    Attributes:
+        m: ball mass, kg.
+        g: gravitational acceleration, m/s².
+        C_d: drag coefficient.
+        C_m: Magnus coefficient.
+        rho: air density, kg/m³.
+        A: cross-sectional area, m².
+        r: ball radius, m.
+        e_n: normal restitution of the table.
+        mu: ball-table friction coefficient.
+        k_v: tangential restitution coefficient of the racket.
+        e_r: normal restitution of the racket.
+        k_w: rotation conversion coefficient of the racket, m⁻².
+        spin_decay: exponential decay rate of spin in flight, 1/s (0 = constant spin, the paper).
+    """
+
+    m: float = 0.0027
+    g: float = 9.802
+    C_d: float = 0.5
+    C_m: float = 1.0
+    rho: float = 1.29
+    A: float = 0.001256
+    r: float = 0.02
+    e_n: float = 0.93
+    mu: float = 0.25
+    k_v: float = 0.615
+    e_r: float = 0.73
+    k_w: float = 2570.0
+    spin_decay: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in dataclasses.asdict(self):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, float | int):
+                raise ValueError(f"BallParams.{name} must be a number, got {value!r}")
+        _check_finite(self)
+        for name in ("m", "r", "g", "A", "k_v", "k_w"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"BallParams.{name} must be positive, got {getattr(self, name)!r}")
+        for name in ("C_d", "C_m", "rho", "mu", "spin_decay"):
+            if getattr(self, name) < 0:
+                raise ValueError(
+                    f"BallParams.{name} must be non-negative, got {getattr(self, name)!r}"
+                )
+        for name in ("e_n", "e_r"):
+            value = getattr(self, name)
+            if not 0.0 < value <= 1.0:
+                raise ValueError(f"BallParams.{name} must lie in (0, 1], got {value!r}")
+
+    @property
+    def k_d(self) -> float:
+        """Drag gain k_d = C_d ρ A / (2m), m⁻¹ (positive: drag opposes velocity)."""
+        return self.C_d * self.rho * self.A / (2.0 * self.m)
+
+    @property
+    def k_m(self) -> float:
+        """Magnus gain k_m = C_m ρ A r / (2m), dimensionless (acceleration k_m ω × v)."""
+        return self.C_m * self.rho * self.A * self.r / (2.0 * self.m)
+
+    @property
+    def spin_gain(self) -> float:
+        """c = k_w r / k_v, m⁻¹: a racket impact changes spin by c Δv × n."""
+        return self.k_w * self.r / self.k_v
+
+    def replace(self, **changes: float) -> BallParams:
+        """A copy with some fields changed (validated like the original)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, float]:
+        """The fields as a plain dict (JSON-ready)."""
+        return {k: float(v) for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> BallParams:
+        """Build from a dict, rejecting unknown keys; missing keys keep Table 1 values.
+
+        A dict written by ``spinback calibrate`` may carry extra information under ``"fit"``
+        (uncertainties, residuals); only the ``"params"`` entry is read when present.
+        """
+        if not isinstance(data, dict):
+            raise ValueError(f"BallParams data must be a JSON object, got {type(data).__name__}")
+        if "params" in data and isinstance(data["params"], dict):
+            data = data["params"]
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown BallParams field(s): {', '.join(unknown)}")
+        return cls(**data)
+
+    def save(self, path: str | Path) -> None:
+        """Write the parameters to a JSON file atomically."""
+        from spinback.physics._io import atomic_write_text
+
+        atomic_write_text(Path(path), json.dumps({"params": self.to_dict()}, indent=2) + "\n")
+
+    @classmethod
+    def load(cls, path: str | Path) -> BallParams:
+        """Read parameters from a JSON file written by :meth:`save` or ``spinback calibrate``."""
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: not valid JSON ({exc})") from exc
+        try:
+            return cls.from_dict(data)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: {exc}") from exc
+
+
+@dataclass(frozen=True)
+class Table:
+    """Table, net and floor geometry, m (ITTF dimensions; world frame of the module docstring).
+
+    Attributes:
+        length: table length along y.
+        width: table width along x.
+        net_height: height of the net top above the surface.
+        net_overhang: how far the net posts stand beyond each side line.
+        floor_z: height of the floor (the surface is z = 0).
+    """
+
+    length: float = 2.74
+    width: float = 1.525
+    net_height: float = 0.1525
+    net_overhang: float = 0.1525
+    floor_z: float = -0.76
+
+    def __post_init__(self) -> None:
+        _check_finite(self)
+        for name in ("length", "width", "net_height"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"Table.{name} must be positive, got {getattr(self, name)!r}")
+        if self.floor_z >= 0:
+            raise ValueError(f"Table.floor_z must be below the surface, got {self.floor_z!r}")
+
+    @property
+    def half_length(self) -> float:
+        """|y| of the end lines, m."""
+        return self.length / 2.0
+
+    @property
+    def half_width(self) -> float:
+        """|x| of the side lines, m."""
+        return self.width / 2.0
+
+    @property
+    def net_half_span(self) -> float:
+        """|x| of the net posts, m."""
+        return self.width / 2.0 + self.net_overhang
