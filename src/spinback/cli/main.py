@@ -1,0 +1,24 @@
+"""The ``spinback`` command line: one thin module per command, registered here.
+
+Nothing below ``cli`` prints or parses arguments; each command module turns options into a
+library call and prints its result with rich.
+"""
+
+from __future__ import annotations
+
+import typer
+
+app = typer.Typer(
+    name="spinback",
+    help="Return spinning table-tennis balls to a chosen landing point.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+# Command registration: each line imports one thin command module.
+# (keep one line per command; modules live beside this file)
+
+
+def main() -> None:  # pragma: no cover - console entry point
+    app()

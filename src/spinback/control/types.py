@@ -1,0 +1,140 @@
+"""Data passed between the estimation, planning, solving and policy stages (all batched).
+
+Shapes use N for the number of balls and K for the number of observed positions. SI units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "CommandIssue",
+    "HitState",
+    "Policy",
+    "RacketCommand",
+    "StrokeDecision",
+    "StrokeRequest",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class HitState:
+    """The ball where it crosses the hitting plane y = y_hit (truth or estimate).
+
+    Attributes:
+        t: (N,) s since the serve.
+        p: (N, 3) m, ball centre.
+        v: (N, 3) m/s, velocity just before the stroke.
+        w: (N, 3) rad/s, spin just before the stroke.
+    """
+
+    t: FloatArray
+    p: FloatArray
+    v: FloatArray
+    w: FloatArray
+
+    def __len__(self) -> int:
+        return int(self.p.shape[0])
+
+    def select(self, index: NDArray) -> HitState:
+        """The states of a subset of balls."""
+        return HitState(self.t[index], self.p[index], self.v[index], self.w[index])
+
+
+class CommandIssue(IntEnum):
+    """Why a racket command is not feasible (``OK`` when it is)."""
+
+    OK = 0
+    PLAN_INFEASIBLE = 1  #: no outgoing velocity reaches the target (e.g. parabola with d ≥ 0)
+    PLAN_NOT_CONVERGED = 2  #: the aerodynamic shooting did not converge
+    TOO_FAST = 3  #: racket speed beyond the robot (Table 2: 10 m/s)
+    FACES_AWAY = 4  #: the normal does not face the incoming ball (n·(v₀ − V_R) ≥ 0)
+    DEGENERATE = 5  #: Δv = 0 or another degenerate request
+
+
+@dataclass(frozen=True)
+class RacketCommand:
+    """A stroke: racket velocity and orientation at impact, with its feasibility.
+
+    Attributes:
+        velocity: (N, 3) m/s, racket velocity V_R at impact.
+        normal: (N, 3) unit normal n of the hitting face (send this to a robot, not α, β).
+        alpha: (N,) rad, α of R_R = R_y(β) R_x(α) (physics.md Eq. 9).
+        beta: (N,) rad, β of R_R.
+        feasible: (N,) bool, the command is within the robot's limits and faces the ball.
+        issue: (N,) int8, a :class:`CommandIssue` per ball.
+        planned_v: (N, 3) m/s, the outgoing ball velocity the command was solved for.
+        residual_spin: (N, 3) rad/s, the outgoing spin the command leaves (per the model and
+            the spin the solver was given).
+    """
+
+    velocity: FloatArray
+    normal: FloatArray
+    alpha: FloatArray
+    beta: FloatArray
+    feasible: NDArray[np.bool_]
+    issue: NDArray[np.int8]
+    planned_v: FloatArray
+    residual_spin: FloatArray
+
+    def __len__(self) -> int:
+        return int(self.velocity.shape[0])
+
+
+@dataclass(frozen=True)
+class StrokeRequest:
+    """What a policy is given to decide one stroke per ball.
+
+    Attributes:
+        positions: (N, K, 3) m, observed ball positions (with noise; rows of NaN are dropped
+            frames), the first at the serve, spaced ``obs_dt`` apart.
+        obs_dt: s, interval between observations.
+        target: (N, 2) m, desired landing point (x, y) on the opponent's half.
+        net_height: (N,) m, desired ball-centre height where the return crosses y = 0.
+        y_hit: m, the hitting plane.
+        truth: the true ball state at the hitting plane; only oracles may read it.
+    """
+
+    positions: FloatArray
+    obs_dt: float
+    target: FloatArray
+    net_height: FloatArray
+    y_hit: float
+    truth: HitState | None = None
+
+    def __len__(self) -> int:
+        return int(self.positions.shape[0])
+
+
+@dataclass(frozen=True)
+class StrokeDecision:
+    """A policy's answer: the command and what it believed about the ball.
+
+    Attributes:
+        command: the racket command per ball.
+        hit_estimate: the ball state at the hitting plane the command was computed for.
+        spin_estimate: (N, 3) rad/s, the spin the policy used, or None if it estimates none
+            (``spin_error_std_rad_s`` is then null in the results).
+    """
+
+    command: RacketCommand
+    hit_estimate: HitState
+    spin_estimate: FloatArray | None
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """A batched stroke policy: oracle, traditional, fit, drl, ..."""
+
+    name: str
+
+    def decide(self, request: StrokeRequest) -> StrokeDecision:
+        """Decide one stroke for each of the N balls of ``request``."""
+        ...
