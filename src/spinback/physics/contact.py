@@ -52,9 +52,7 @@ def table_slip(v: ArrayLike, w: ArrayLike, params: BallParams) -> FloatArray:
     return np.stack([v[..., 0] - r * w[..., 1], v[..., 1] + r * w[..., 0]], axis=-1)
 
 
-def table_rebound(
-    v: ArrayLike, w: ArrayLike, params: BallParams
-) -> tuple[FloatArray, FloatArray]:
+def table_rebound(v: ArrayLike, w: ArrayLike, params: BallParams) -> tuple[FloatArray, FloatArray]:
     """Ball-table rebound, Eqs. (4)-(6) as corrected (physics.md §2).
 
     The friction impulse acts at the contact point: with slip s and
@@ -75,7 +73,7 @@ def table_rebound(
     s = table_slip(v, w, params)
     s_norm = np.hypot(s[..., 0], s[..., 1])
     impulse = params.mu * (1.0 + params.e_n) * np.abs(v[..., 2])
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         a_slide = impulse / s_norm
     sliding = (s_norm > 0.0) & (1.0 - 2.5 * a_slide > 0.0)
     a = np.where(sliding, a_slide, 0.4)
@@ -140,7 +138,9 @@ def alpha_beta_from_normal(normal: ArrayLike) -> tuple[FloatArray, FloatArray]:
     return alpha, beta
 
 
-def approaches_racket(v: ArrayLike, racket_velocity: ArrayLike, racket_normal: ArrayLike) -> NDArray:
+def approaches_racket(
+    v: ArrayLike, racket_velocity: ArrayLike, racket_normal: ArrayLike
+) -> NDArray:
     """True where the ball moves toward the racket face, n·(v − V_R) < 0 (a real impact).
 
     Args:

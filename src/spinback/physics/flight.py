@@ -104,9 +104,7 @@ class FlightResult:
     def select(self, index: NDArray) -> FlightResult:
         """The results of a subset of balls (boolean mask or integer index)."""
         fields = {
-            name: getattr(self, name)[index]
-            for name in self.__dataclass_fields__
-            if name != "dt"
+            name: getattr(self, name)[index] for name in self.__dataclass_fields__ if name != "dt"
         }
         return FlightResult(dt=self.dt, **fields)
 
@@ -182,7 +180,7 @@ def integrate(
     if method not in ("rk4", "euler"):
         raise ValueError(f"method must be 'rk4' or 'euler', got {method!r}")
     p, v, w = (np.array(x) for x in np.broadcast_arrays(p, v, w))
-    n_full = int(math.floor(duration / dt + 1e-9))
+    n_full = math.floor(duration / dt + 1e-9)
     steps = [dt] * n_full
     rest = duration - n_full * dt
     if rest > 1e-12:
@@ -213,9 +211,12 @@ def integrate(
 # --------------------------------------------------------------------------------------------
 
 _jit = numba.njit(cache=True, fastmath=False, error_model="numpy")
+# Inlined at numba-IR level: without it each call stays an opaque function call and LLVM cannot
+# vectorise the ball loop across balls (measured: 4× slower).
+_jit_inline = numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
 
 
-@_jit
+@_jit_inline
 def _acc(vx, vy, vz, wx, wy, wz, kd, km, g):  # type: ignore[no-untyped-def]
     s = math.sqrt(vx * vx + vy * vy + vz * vz)
     ax = -kd * s * vx + km * (wy * vz - wz * vy)
@@ -224,7 +225,7 @@ def _acc(vx, vy, vz, wx, wy, wz, kd, km, g):  # type: ignore[no-untyped-def]
     return ax, ay, az
 
 
-@_jit
+@_jit_inline
 def _rk4(px, py, pz, vx, vy, vz, wx, wy, wz, h, f_half, f_end, kd, km, g):  # type: ignore[no-untyped-def]
     """One RK4 step of length h; f_half, f_end are the spin-decay factors at h/2 and h."""
     hx, hy, hz = wx * f_half, wy * f_half, wz * f_half
@@ -414,13 +415,10 @@ def _fly_block(lo, hi, state, c, dt, n_steps, n_record, ob, oi, rec):  # type: i
     """Fly balls lo..hi-1 (one cache-resident block) for up to n_steps steps of dt."""
     n = hi - lo
     kd, km, g, lam, r = c[0], c[1], c[2], c[3], c[4]
-    net_top, net_span, floor_z, y_stop, y_dir = c[9], c[10], c[11], c[12], c[13]
+    floor_z, y_stop, y_dir = c[11], c[12], c[13]
     px, py, pz = np.empty(n), np.empty(n), np.empty(n)
     vx, vy, vz = np.empty(n), np.empty(n), np.empty(n)
     wx, wy, wz = np.empty(n), np.empty(n), np.empty(n)
-    qx, qy, qz = np.empty(n), np.empty(n), np.empty(n)
-    ux, uy, uz = np.empty(n), np.empty(n), np.empty(n)
-    rx, ry, rz = np.empty(n), np.empty(n), np.empty(n)
     alive = np.ones(n, dtype=np.uint8)
     flag = np.zeros(n, dtype=np.uint8)
     for k in range(n):
@@ -439,23 +437,53 @@ def _fly_block(lo, hi, state, c, dt, n_steps, n_record, ob, oi, rec):  # type: i
         if n_alive == 0:
             break
         n_flag = 0
-        # SIMD pass: every ball, branch-free.
+        # SIMD pass over every ball, branch-free and in place: a ball with an event in this
+        # step (or no longer flying) keeps its start-of-step state for the scalar pass below.
+        # Few arrays on purpose: LLVM vectorises only while its runtime alias checks stay few.
         for k in range(n):
             a, b, cc, d, e, f = _rk4(
-                px[k], py[k], pz[k], vx[k], vy[k], vz[k], wx[k], wy[k], wz[k],
-                dt, f_half, f_end, kd, km, g,
+                px[k],
+                py[k],
+                pz[k],
+                vx[k],
+                vy[k],
+                vz[k],
+                wx[k],
+                wy[k],
+                wz[k],
+                dt,
+                f_half,
+                f_end,
+                kd,
+                km,
+                g,
             )
-            qx[k], qy[k], qz[k], ux[k], uy[k], uz[k] = a, b, cc, d, e, f
-            rx[k], ry[k], rz[k] = wx[k] * f_end, wy[k] * f_end, wz[k] * f_end
             hit_table = (pz[k] > r) & (cc <= r)
             cross_net = ((py[k] > 0.0) & (b <= 0.0)) | ((py[k] < 0.0) & (b >= 0.0))
             cross_stop = (y_dir * (py[k] - y_stop) < 0.0) & (y_dir * (b - y_stop) >= 0.0)
             low = cc < floor_z + r
-            good = ((abs(a) < _WORLD) & (abs(b) < _WORLD) & (abs(cc) < _WORLD)
-                    & (abs(d) < 1e6) & (abs(e) < 1e6) & (abs(f) < 1e6))
-            fl = alive[k] & (hit_table | cross_net | cross_stop | low | (not good))
+            good = (
+                (abs(a) < _WORLD)
+                & (abs(b) < _WORLD)
+                & (abs(cc) < _WORLD)
+                & (abs(d) < 1e6)
+                & (abs(e) < 1e6)
+                & (abs(f) < 1e6)
+            )
+            live = alive[k] > 0
+            fl = live & (hit_table | cross_net | cross_stop | low | (not good))
+            move = live & (not fl)
             flag[k] = fl
             n_flag += fl
+            px[k] = a if move else px[k]
+            py[k] = b if move else py[k]
+            pz[k] = cc if move else pz[k]
+            vx[k] = d if move else vx[k]
+            vy[k] = e if move else vy[k]
+            vz[k] = f if move else vz[k]
+            wx[k] = wx[k] * f_end if move else wx[k]
+            wy[k] = wy[k] * f_end if move else wy[k]
+            wz[k] = wz[k] * f_end if move else wz[k]
         if n_flag > 0:
             # Scalar pass over the few balls with an event in this step.
             for k in range(n):
@@ -464,33 +492,17 @@ def _fly_block(lo, hi, state, c, dt, n_steps, n_record, ob, oi, rec):  # type: i
                     cur[3], cur[4], cur[5] = vx[k], vy[k], vz[k]
                     cur[6], cur[7], cur[8] = wx[k], wy[k], wz[k]
                     ok, s = _event_step(lo + k, cur, dt, step * dt, c, ob, oi)
-                    qx[k], qy[k], qz[k], ux[k], uy[k], uz[k] = s[0], s[1], s[2], s[3], s[4], s[5]
-                    rx[k], ry[k], rz[k] = s[6], s[7], s[8]
+                    px[k], py[k], pz[k], vx[k], vy[k], vz[k] = s[0], s[1], s[2], s[3], s[4], s[5]
+                    wx[k], wy[k], wz[k] = s[6], s[7], s[8]
                     if not ok:
                         alive[k] = 0
                         n_alive -= 1
-        for k in range(n):
-            keep = alive[k] > 0
-            px[k] = qx[k] if keep else px[k]
-            py[k] = qy[k] if keep else py[k]
-            pz[k] = qz[k] if keep else pz[k]
-            vx[k] = ux[k] if keep else vx[k]
-            vy[k] = uy[k] if keep else vy[k]
-            vz[k] = uz[k] if keep else vz[k]
-            wx[k] = rx[k] if keep else wx[k]
-            wy[k] = ry[k] if keep else wy[k]
-            wz[k] = rz[k] if keep else wz[k]
         if step + 1 < n_record:
             n_filled = step + 2
             for k in range(n):
-                if alive[k]:
-                    rec[lo + k, step + 1, 0] = px[k]
-                    rec[lo + k, step + 1, 1] = py[k]
-                    rec[lo + k, step + 1, 2] = pz[k]
-                else:
-                    rec[lo + k, step + 1, 0] = ob[lo + k, 1]
-                    rec[lo + k, step + 1, 1] = ob[lo + k, 2]
-                    rec[lo + k, step + 1, 2] = ob[lo + k, 3]
+                rec[lo + k, step + 1, 0] = px[k]
+                rec[lo + k, step + 1, 1] = py[k]
+                rec[lo + k, step + 1, 2] = pz[k]
     # Balls still flying: timeout.
     for k in range(n):
         if alive[k]:
@@ -513,8 +525,9 @@ def _fly_parallel(state, c, dt, n_steps, n_record, ob, oi, rec):  # type: ignore
     n = state.shape[0]
     n_blocks = (n + _BLOCK - 1) // _BLOCK
     for b in numba.prange(n_blocks):
-        _fly_block(b * _BLOCK, min(n, (b + 1) * _BLOCK), state, c, dt, n_steps, n_record,
-                   ob, oi, rec)
+        _fly_block(
+            b * _BLOCK, min(n, (b + 1) * _BLOCK), state, c, dt, n_steps, n_record, ob, oi, rec
+        )
 
 
 @_jit
@@ -580,7 +593,7 @@ def fly(
         params: ball parameters.
         table: table geometry (ITTF by default).
         dt: RK4 step, s; the event location inside a step is exact to the integrator's accuracy.
-        t_max: time limit, s.
+        t_max: time limit, s; a ball still flying stops at the first grid time k·dt ≥ t_max.
         stop_on_table: end each flight at its first contact with the table plane.
         y_stop: stop plane, m, or None for none.
         y_direction: +1 or −1, the direction of the crossing of ``y_stop``.
@@ -616,7 +629,7 @@ def fly(
     # No stop plane: put it out of the world so that it is never crossed.
     ys = float(y_stop) if y_stop is not None else 1e9 * y_direction
     consts = _constants(params, table, ys, float(y_direction), stop_on_table)
-    n_steps = int(math.ceil(t_max / dt - 1e-9))
+    n_steps = math.ceil(t_max / dt - 1e-9)
     ob = np.zeros((n, 24))
     oi = np.zeros((n, 3), dtype=np.int32)
     rec = np.zeros((n, max(n_record, 0), 3))
