@@ -18,7 +18,7 @@ from spinback.physics import (
     table_rebound,
 )
 from spinback.physics.contact import table_slip
-from spinback.physics.flight import _table_bounce
+from spinback.physics.flight import _bounce
 
 TOL = 1e-9
 PARAMS = BallParams()
@@ -60,8 +60,7 @@ def test_table_bounce_never_adds_energy_and_keeps_wz(v: np.ndarray, w: np.ndarra
     assert e_out <= e_in * (1 + 1e-12) + 1e-12
     assert w_out[2] == w[2]
     # The compiled kernel's scalar bounce is the same map.
-    s = np.concatenate([np.zeros(3), v, w])
-    _table_bounce(s, PARAMS.r, PARAMS.e_n, PARAMS.mu)
+    s = np.array(_bounce((0.0, 0.0, 0.0, *v, *w), PARAMS.r, PARAMS.e_n, PARAMS.mu))
     np.testing.assert_allclose(s[3:6], v_out, atol=1e-12)
     np.testing.assert_allclose(s[6:9], w_out, atol=1e-10)
 

@@ -8,9 +8,9 @@ Model: ṗ = v, v̇ = −k_d‖v‖v + k_m ω×v − g e_z, with ω constant (or
 the floor, a time limit). Its kernel follows performance.md: balls in cache-sized blocks, one
 contiguous array per component, the ball loop innermost so that it runs as SIMD, ``prange`` over
 blocks. Each step tests every ball for a crossing with a branch-free select; the few balls that
-crossed are then re-stepped by a scalar pass that locates each event inside the step with a
-safeguarded Newton root find along RK4 sub-steps (never "the first step past it"), applies it,
-and finishes the step, so every ball stays on the time grid t = k·dt.
+crossed are then re-stepped by a scalar pass that locates each event inside the step (root of
+the step's cubic Hermite interpolant, then an RK4 sub-step to it; never "the first step past
+it"), applies it, and finishes the step, so every ball stays on the time grid t = k·dt.
 """
 
 from __future__ import annotations
@@ -253,57 +253,84 @@ _EV_NONE, _EV_TABLE, _EV_NET, _EV_PLANE = 0, 1, 2, 3
 
 @_jit
 def _substep(s, h, kd, km, g, lam):  # type: ignore[no-untyped-def]
-    """RK4 sub-step of a scalar state s = (p, v, w) (9 floats) by h; returns a new 9-array."""
-    f_half = math.exp(-lam * 0.5 * h)
-    f_end = math.exp(-lam * h)
-    out = np.empty(9)
-    (out[0], out[1], out[2], out[3], out[4], out[5]) = _rk4(
+    """RK4 sub-step of a scalar state s = (p, v, w) (a 9-tuple) by h; returns a new 9-tuple.
+
+    Scalar states are tuples, not arrays: the event pass then allocates nothing.
+    """
+    f_half = math.exp(-lam * 0.5 * h) if lam > 0.0 else 1.0
+    f_end = math.exp(-lam * h) if lam > 0.0 else 1.0
+    a, b, c, d, e, f = _rk4(
         s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], h, f_half, f_end, kd, km, g
     )
-    out[6] = s[6] * f_end
-    out[7] = s[7] * f_end
-    out[8] = s[8] * f_end
-    return out
+    return (a, b, c, d, e, f, s[6] * f_end, s[7] * f_end, s[8] * f_end)
 
 
 @_jit
-def _locate(s, h, comp, target, kd, km, g, lam):  # type: ignore[no-untyped-def]
-    """Time τ ∈ (0, h] at which coordinate ``comp`` of the flight from s reaches ``target``.
+def _with(s, j, value):  # type: ignore[no-untyped-def]
+    """The 9-tuple s with element j replaced by value (snaps a located coordinate exactly)."""
+    return (
+        value if j == 0 else s[0],
+        value if j == 1 else s[1],
+        value if j == 2 else s[2],
+        s[3],
+        s[4],
+        s[5],
+        s[6],
+        s[7],
+        s[8],
+    )
 
-    Safeguarded Newton on g(τ) = p_comp(τ) − target along RK4 sub-steps, with the bracket
-    [0, h] kept; the derivative is the velocity component. Converges to ~1e-15 s in 3-5 steps.
+
+@_jit
+def _locate(s, e, h, comp, target):  # type: ignore[no-untyped-def]
+    """Time τ ∈ [0, h] at which coordinate ``comp`` crosses ``target`` between states s and e.
+
+    The crossing is found on the cubic Hermite interpolant of the step (positions and
+    velocities at both ends), whose error is ~h⁴/384·|p⁗| ≈ 1e-10 m at h = 8 ms, far below the
+    RK4 step's own error; the caller then reaches τ with one exact RK4 sub-step. Safeguarded
+    Newton in the bracket [0, 1] of θ = τ/h, 2-4 iterations, no flight evaluations.
     """
-    lo, hi = 0.0, h
-    g_lo = s[comp] - target
-    # Linear first guess from the end of the step.
-    e = _substep(s, h, kd, km, g, lam)
-    g_hi = e[comp] - target
-    if g_hi == 0.0:
-        return h
-    tau = h * g_lo / (g_lo - g_hi)
-    for _ in range(40):
-        x = _substep(s, tau, kd, km, g, lam)
-        gx = x[comp] - target
-        if gx == 0.0:
-            return tau
-        if (gx > 0.0) == (g_lo > 0.0):
-            lo, g_lo = tau, gx
+    x0 = s[comp] - target
+    x1 = e[comp] - target
+    m0 = h * s[comp + 3]
+    m1 = h * e[comp + 3]
+    lo, hi = 0.0, 1.0
+    g_lo = x0
+    th = x0 / (x0 - x1) if x0 != x1 else 0.5
+    for _ in range(30):
+        t2 = th * th
+        t3 = t2 * th
+        val = (
+            (2 * t3 - 3 * t2 + 1) * x0
+            + (t3 - 2 * t2 + th) * m0
+            + (-2 * t3 + 3 * t2) * x1
+            + (t3 - t2) * m1
+        )
+        if val == 0.0:
+            break
+        if (val > 0.0) == (g_lo > 0.0):
+            lo, g_lo = th, val
         else:
-            hi = tau
-        d = x[comp + 3]
-        step_ok = d != 0.0
-        nxt = tau - gx / d if step_ok else 0.5 * (lo + hi)
+            hi = th
+        der = (
+            (6 * t2 - 6 * th) * x0
+            + (3 * t2 - 4 * th + 1) * m0
+            + (-6 * t2 + 6 * th) * x1
+            + (3 * t2 - 2 * th) * m1
+        )
+        nxt = th - val / der if der != 0.0 else 0.5 * (lo + hi)
         if not (lo < nxt < hi):
             nxt = 0.5 * (lo + hi)
-        if abs(nxt - tau) < 1e-15 or hi - lo < 1e-15:
-            return nxt
-        tau = nxt
-    return tau
+        done = abs(nxt - th) < 1e-14
+        th = nxt
+        if done:
+            break
+    return th * h
 
 
 @_jit
-def _table_bounce(s, r, e_n, mu):  # type: ignore[no-untyped-def]
-    """Apply the table rebound (physics.md §2) to the scalar state s in place."""
+def _bounce(s, r, e_n, mu):  # type: ignore[no-untyped-def]
+    """The table rebound (physics.md §2) applied to the scalar 9-tuple state s."""
     vx, vy, vz, wx, wy = s[3], s[4], s[5], s[6], s[7]
     sx = vx - r * wy
     sy = vy + r * wx
@@ -313,12 +340,8 @@ def _table_bounce(s, r, e_n, mu):  # type: ignore[no-untyped-def]
         a_s = mu * (1.0 + e_n) * abs(vz) / sn
         if 1.0 - 2.5 * a_s > 0.0:
             a = a_s
-    s[3] = vx - a * sx
-    s[4] = vy - a * sy
-    s[5] = -e_n * vz
     k = 1.5 * a / r
-    s[6] = wx - k * sy
-    s[7] = wy + k * sx
+    return (s[0], s[1], s[2], vx - a * sx, vy - a * sy, -e_n * vz, wx - k * sy, wy + k * sx, s[8])
 
 
 @_jit
@@ -330,8 +353,8 @@ def _finite_in_world(s):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _event_step(i, cur, dt, t0, c, ob, oi):  # type: ignore[no-untyped-def]
-    """Advance ball i by one step of dt from state ``cur``, locating and applying events.
+def _event_step(i, s, dt, t0, c, ob, oi):  # type: ignore[no-untyped-def]
+    """Advance ball i by one step of dt from the 9-tuple state s, locating and applying events.
 
     ``c`` holds the constants (see :func:`_constants`); ``ob`` the float outputs, ``oi`` the
     integer outputs. Returns (alive, new state).
@@ -341,7 +364,6 @@ def _event_step(i, cur, dt, t0, c, ob, oi):  # type: ignore[no-untyped-def]
     net_span, floor_z, y_stop, y_dir, stop_on_table = c[10], c[11], c[12], c[13], c[14]
     h_left = dt
     t = t0
-    s = cur.copy()
     for _ in range(16):
         e = _substep(s, h_left, kd, km, g, lam)
         if not _finite_in_world(e):
@@ -350,16 +372,15 @@ def _event_step(i, cur, dt, t0, c, ob, oi):  # type: ignore[no-untyped-def]
         kind = _EV_NONE
         tau = h_left
         if s[2] > r and e[2] <= r:
-            tt = _locate(s, h_left, 2, r, kd, km, g, lam)
-            if tt <= tau:
-                kind, tau = _EV_TABLE, tt
+            tau = _locate(s, e, h_left, 2, r)
+            kind = _EV_TABLE
         if (s[1] > 0.0 and e[1] <= 0.0) or (s[1] < 0.0 and e[1] >= 0.0):
-            tt = _locate(s, h_left, 1, 0.0, kd, km, g, lam)
-            if tt < tau or kind == _EV_NONE:
+            tt = _locate(s, e, h_left, 1, 0.0)
+            if kind == _EV_NONE or tt < tau:
                 kind, tau = _EV_NET, tt
         if y_dir * (s[1] - y_stop) < 0.0 and y_dir * (e[1] - y_stop) >= 0.0:
-            tt = _locate(s, h_left, 1, y_stop, kd, km, g, lam)
-            if tt < tau or kind == _EV_NONE:
+            tt = _locate(s, e, h_left, 1, y_stop)
+            if kind == _EV_NONE or tt < tau:
                 kind, tau = _EV_PLANE, tt
         if kind == _EV_NONE:
             if e[2] < floor_z + r:
@@ -370,7 +391,7 @@ def _event_step(i, cur, dt, t0, c, ob, oi):  # type: ignore[no-untyped-def]
         t += tau
         h_left -= tau
         if kind == _EV_TABLE:
-            s[2] = r
+            s = _with(s, 2, r)
             if stop_on_table > 0.5:
                 _finish(i, s, t, 2, ob, oi)
                 return False, s
@@ -382,9 +403,9 @@ def _event_step(i, cur, dt, t0, c, ob, oi):  # type: ignore[no-untyped-def]
                         ob[i, 14 + j] = s[3 + j]
                         ob[i, 17 + j] = s[6 + j]
                 oi[i, 1] += 1
-                _table_bounce(s, r, e_n, mu)
+                s = _bounce(s, r, e_n, mu)
         elif kind == _EV_NET:
-            s[1] = 0.0
+            s = _with(s, 1, 0.0)
             if oi[i, 2] == 0:
                 oi[i, 2] = 1
                 ob[i, 20] = t
@@ -394,7 +415,7 @@ def _event_step(i, cur, dt, t0, c, ob, oi):  # type: ignore[no-untyped-def]
                 _finish(i, s, t, 3, ob, oi)
                 return False, s
         else:
-            s[1] = y_stop
+            s = _with(s, 1, y_stop)
             _finish(i, s, t, 1, ob, oi)
             return False, s
         if h_left <= 1e-15:
@@ -411,35 +432,55 @@ def _finish(i, s, t, status, ob, oi):  # type: ignore[no-untyped-def]
 
 
 @_jit
+def _fill_rows(rec, i, first, n_record, px, py, pz):  # type: ignore[no-untyped-def]
+    for j in range(first, n_record):
+        rec[i, j, 0], rec[i, j, 1], rec[i, j, 2] = px, py, pz
+
+
+@_jit
 def _fly_block(lo, hi, state, c, dt, n_steps, n_record, ob, oi, rec):  # type: ignore[no-untyped-def]
     """Fly balls lo..hi-1 (one cache-resident block) for up to n_steps steps of dt."""
-    n = hi - lo
+    m = hi - lo
     kd, km, g, lam, r = c[0], c[1], c[2], c[3], c[4]
     floor_z, y_stop, y_dir = c[11], c[12], c[13]
-    px, py, pz = np.empty(n), np.empty(n), np.empty(n)
-    vx, vy, vz = np.empty(n), np.empty(n), np.empty(n)
-    wx, wy, wz = np.empty(n), np.empty(n), np.empty(n)
-    alive = np.ones(n, dtype=np.uint8)
-    flag = np.zeros(n, dtype=np.uint8)
-    for k in range(n):
+    px, py, pz = np.empty(m), np.empty(m), np.empty(m)
+    vx, vy, vz = np.empty(m), np.empty(m), np.empty(m)
+    wx, wy, wz = np.empty(m), np.empty(m), np.empty(m)
+    alive = np.ones(m, dtype=np.uint8)
+    flag = np.zeros(m, dtype=np.uint8)
+    idx = np.arange(lo, hi)  # slot -> ball index; slots are compacted as balls stop
+    for k in range(m):
         px[k], py[k], pz[k] = state[lo + k, 0], state[lo + k, 1], state[lo + k, 2]
         vx[k], vy[k], vz[k] = state[lo + k, 3], state[lo + k, 4], state[lo + k, 5]
         wx[k], wy[k], wz[k] = state[lo + k, 6], state[lo + k, 7], state[lo + k, 8]
     if n_record > 0:
-        for k in range(n):
+        for k in range(m):
             rec[lo + k, 0, 0], rec[lo + k, 0, 1], rec[lo + k, 0, 2] = px[k], py[k], pz[k]
     f_half = math.exp(-lam * 0.5 * dt)
     f_end = math.exp(-lam * dt)
-    cur = np.empty(9)
-    n_alive = n
+    n = m  # active slots
+    n_alive = m
     n_filled = 1
     for step in range(n_steps):
         if n_alive == 0:
             break
+        if 2 * n_alive <= n and n > 64:
+            # Compact: move the balls still flying to the front, so that the SIMD pass no
+            # longer spends its time on stopped balls (flights end at very different times).
+            j = 0
+            for k in range(n):
+                if alive[k]:
+                    px[j], py[j], pz[j] = px[k], py[k], pz[k]
+                    vx[j], vy[j], vz[j] = vx[k], vy[k], vz[k]
+                    wx[j], wy[j], wz[j] = wx[k], wy[k], wz[k]
+                    idx[j] = idx[k]
+                    alive[j] = 1
+                    j += 1
+            n = j
         n_flag = 0
-        # SIMD pass over every ball, branch-free and in place: a ball with an event in this
-        # step (or no longer flying) keeps its start-of-step state for the scalar pass below.
-        # Few arrays on purpose: LLVM vectorises only while its runtime alias checks stay few.
+        # SIMD pass over every active ball, branch-free and in place: a ball with an event in
+        # this step keeps its start-of-step state for the scalar pass below. Few arrays on
+        # purpose: LLVM vectorises only while its runtime alias checks stay few.
         for k in range(n):
             a, b, cc, d, e, f = _rk4(
                 px[k],
@@ -488,36 +529,36 @@ def _fly_block(lo, hi, state, c, dt, n_steps, n_record, ob, oi, rec):  # type: i
             # Scalar pass over the few balls with an event in this step.
             for k in range(n):
                 if flag[k]:
-                    cur[0], cur[1], cur[2] = px[k], py[k], pz[k]
-                    cur[3], cur[4], cur[5] = vx[k], vy[k], vz[k]
-                    cur[6], cur[7], cur[8] = wx[k], wy[k], wz[k]
-                    ok, s = _event_step(lo + k, cur, dt, step * dt, c, ob, oi)
+                    cur = (px[k], py[k], pz[k], vx[k], vy[k], vz[k], wx[k], wy[k], wz[k])
+                    ok, s = _event_step(idx[k], cur, dt, step * dt, c, ob, oi)
                     px[k], py[k], pz[k], vx[k], vy[k], vz[k] = s[0], s[1], s[2], s[3], s[4], s[5]
                     wx[k], wy[k], wz[k] = s[6], s[7], s[8]
                     if not ok:
                         alive[k] = 0
                         n_alive -= 1
+                        if n_record > 0:
+                            _fill_rows(rec, idx[k], step + 1, n_record, s[0], s[1], s[2])
         if step + 1 < n_record:
             n_filled = step + 2
             for k in range(n):
-                rec[lo + k, step + 1, 0] = px[k]
-                rec[lo + k, step + 1, 1] = py[k]
-                rec[lo + k, step + 1, 2] = pz[k]
+                if alive[k]:
+                    i = idx[k]
+                    rec[i, step + 1, 0], rec[i, step + 1, 1], rec[i, step + 1, 2] = (
+                        px[k],
+                        py[k],
+                        pz[k],
+                    )
     # Balls still flying: timeout.
     for k in range(n):
         if alive[k]:
-            i = lo + k
+            i = idx[k]
             oi[i, 0] = 5
             ob[i, 0] = n_steps * dt
             ob[i, 1], ob[i, 2], ob[i, 3] = px[k], py[k], pz[k]
             ob[i, 4], ob[i, 5], ob[i, 6] = vx[k], vy[k], vz[k]
             ob[i, 7], ob[i, 8], ob[i, 9] = wx[k], wy[k], wz[k]
-    # Rows past the end of a flight repeat its final position.
-    for k in range(n):
-        for j in range(n_filled, n_record):
-            rec[lo + k, j, 0] = ob[lo + k, 1]
-            rec[lo + k, j, 1] = ob[lo + k, 2]
-            rec[lo + k, j, 2] = ob[lo + k, 3]
+            if n_record > 0:
+                _fill_rows(rec, i, n_filled, n_record, px[k], py[k], pz[k])
 
 
 @numba.njit(cache=True, parallel=True)

@@ -1,0 +1,111 @@
+"""Ball-steps per second of the batched RK4 flight with events, beside a scalar-Python loop.
+
+Run: ``.venv/bin/python benchmarks/bench_physics.py [--n 100000]`` (or ``make bench``).
+Each figure is the median of three rounds in one process; the ratio compares figures measured in
+this same run. The machine is shared and noisy: read ratios, not absolute times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import time
+
+import numpy as np
+
+from spinback.physics import BallParams, fly
+
+DT = 0.008
+
+
+def serves(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Launches from the serving end toward the robot (most bounce once and reach y = 1.57)."""
+    rng = np.random.default_rng(seed)
+    p = np.c_[rng.uniform(-0.5, 0.5, n), rng.uniform(-1.6, -1.37, n), rng.uniform(0.25, 0.4, n)]
+    v = np.c_[rng.uniform(-0.6, 0.6, n), rng.uniform(4.5, 7.0, n), rng.uniform(1.2, 2.5, n)]
+    w = rng.uniform(-100, 100, (n, 3))
+    return p, v, w
+
+
+def scalar_python_rk4(p: list[float], v: list[float], w: list[float], n_steps: int) -> None:
+    """The same RK4 step written as a plain scalar Python loop (one ball), for the ratio."""
+    params = BallParams()
+    kd, km, g = params.k_d, params.k_m, params.g
+    px, py, pz = p
+    vx, vy, vz = v
+    wx, wy, wz = w
+
+    def acc(vx: float, vy: float, vz: float) -> tuple[float, float, float]:
+        s = math.sqrt(vx * vx + vy * vy + vz * vz)
+        return (
+            -kd * s * vx + km * (wy * vz - wz * vy),
+            -kd * s * vy + km * (wz * vx - wx * vz),
+            -kd * s * vz + km * (wx * vy - wy * vx) - g,
+        )
+
+    h = DT
+    for _ in range(n_steps):
+        a1 = acc(vx, vy, vz)
+        v2 = (vx + 0.5 * h * a1[0], vy + 0.5 * h * a1[1], vz + 0.5 * h * a1[2])
+        a2 = acc(*v2)
+        v3 = (vx + 0.5 * h * a2[0], vy + 0.5 * h * a2[1], vz + 0.5 * h * a2[2])
+        a3 = acc(*v3)
+        v4 = (vx + h * a3[0], vy + h * a3[1], vz + h * a3[2])
+        a4 = acc(*v4)
+        c = h / 6.0
+        px += c * (vx + 2 * v2[0] + 2 * v3[0] + v4[0])
+        py += c * (vy + 2 * v2[1] + 2 * v3[1] + v4[1])
+        pz += c * (vz + 2 * v2[2] + 2 * v3[2] + v4[2])
+        vx += c * (a1[0] + 2 * a2[0] + 2 * a3[0] + a4[0])
+        vy += c * (a1[1] + 2 * a2[1] + 2 * a3[1] + a4[1])
+        vz += c * (a1[2] + 2 * a2[2] + 2 * a3[2] + a4[2])
+        if pz < params.r:  # the event test a scalar loop would make
+            pz = 2 * params.r - pz
+
+
+def median_rate(fn, work: float, rounds: int = 3) -> float:
+    rates = []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        fn()
+        rates.append(work / (time.perf_counter() - t0))
+    return statistics.median(rates)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--n", type=int, default=100_000, help="balls per batch")
+    args = parser.parse_args()
+    params = BallParams()
+    p, v, w = serves(args.n)
+    fly(p[:10], v[:10], w[:10], params)  # compile (cached after the first run)
+    fly(p[:2000], v[:2000], w[:2000], params, parallel=True)
+
+    res = fly(p, v, w, params, dt=DT, y_stop=1.57, t_max=2.0)
+    steps_events = float(np.ceil(res.t / DT - 1e-9).sum())
+    rate_events = median_rate(lambda: fly(p, v, w, params, dt=DT, y_stop=1.57), steps_events)
+    # Free flight (no event fires): a ball thrown high in the middle of the world box.
+    pf = np.tile([0.0, -5.0, 0.5], (args.n, 1))
+    vf = np.c_[np.zeros(args.n), np.full(args.n, 0.1), np.full(args.n, 12.0)]
+    n_free = math.ceil(1.5 / DT - 1e-9)
+    rate_free = median_rate(lambda: fly(pf, vf, w, params, dt=DT, t_max=1.5), args.n * n_free)
+    n_scalar = 20_000
+    rate_scalar = median_rate(
+        lambda: scalar_python_rk4([0.0, -1.4, 0.3], [0.3, 6.0, 1.0], [10.0, 20.0, 30.0], n_scalar),
+        n_scalar,
+    )
+    print(f"Batched RK4 flight, float64, dt = {DT * 1e3:.0f} ms, N = {args.n:,} balls")
+    print(f"{'implementation':52s} {'ball-steps/s':>14s} {'× scalar':>9s}")
+    rows = [
+        ("scalar Python loop (math, one ball)", rate_scalar),
+        ("compiled, serve -> bounce -> hitting plane (events)", rate_events),
+        ("compiled, free flight (no event fires)", rate_free),
+    ]
+    for name, rate in rows:
+        print(f"{name:52s} {rate / 1e6:11.1f} M {rate / rate_scalar:8.0f}×")
+    print("targets (issue 2): >= 100 M ball-steps/s with events and >= 300× the scalar loop")
+
+
+if __name__ == "__main__":
+    main()
