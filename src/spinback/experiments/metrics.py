@@ -1,0 +1,124 @@
+"""The metrics of the paper's §IV, computed in one place from the typed outcome record.
+
+:func:`summarize` turns one evaluation (N episodes of one policy on one group) into the results
+object of design.md; :class:`EpisodeErrors` keeps the per-episode arrays that the histograms of
+the report (the paper's Figs. 5, 6, 8, 9) are drawn from.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from spinback.physics import Failure
+
+__all__ = ["FAILURE_NAMES", "EpisodeErrors", "summarize"]
+
+FloatArray = NDArray[np.float64]
+
+#: Failure reasons as they appear in the results JSON.
+FAILURE_NAMES = ("net", "long", "wide", "short", "no_hit")
+
+
+@dataclass(frozen=True)
+class EpisodeErrors:
+    """Per-episode errors of one evaluation (N episodes).
+
+    Attributes:
+        success: (N,) bool, the return cleared the net and landed inside the opponent's half.
+        failure: (N,) int8, the :class:`~spinback.physics.Failure` of each return.
+        landing_error: (N, 2) m, actual minus desired landing point (meaningful where success).
+        net_height_error: (N,) m, actual minus desired net-pass height (where success).
+        reward: (N,) the reward of each episode.
+        spin_error: (N, 3) rad/s, estimated minus true spin at the hitting plane, or None for a
+            policy that estimates no spin.
+    """
+
+    success: NDArray[np.bool_]
+    failure: NDArray[np.int8]
+    landing_error: FloatArray
+    net_height_error: FloatArray
+    reward: FloatArray
+    spin_error: FloatArray | None
+
+    @classmethod
+    def concatenate(cls, parts: list[EpisodeErrors]) -> EpisodeErrors:
+        """Join the errors of consecutive batches of one evaluation."""
+        spin = None
+        if parts and all(p.spin_error is not None for p in parts):
+            spin = np.concatenate([p.spin_error for p in parts])  # type: ignore[misc]
+        return cls(
+            success=np.concatenate([p.success for p in parts]),
+            failure=np.concatenate([p.failure for p in parts]),
+            landing_error=np.concatenate([p.landing_error for p in parts]),
+            net_height_error=np.concatenate([p.net_height_error for p in parts]),
+            reward=np.concatenate([p.reward for p in parts]),
+            spin_error=spin,
+        )
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """The arrays by name (for ``numpy.savez``); spin_error omitted when None."""
+        out = {
+            "success": self.success,
+            "failure": self.failure,
+            "landing_error": self.landing_error,
+            "net_height_error": self.net_height_error,
+            "reward": self.reward,
+        }
+        if self.spin_error is not None:
+            out["spin_error"] = self.spin_error
+        return out
+
+
+def _floats(x: np.ndarray) -> list[float] | float:
+    return [float(v) for v in np.atleast_1d(x)] if np.ndim(x) else float(x)
+
+
+def summarize(errors: EpisodeErrors, *, policy: str, group: str, seed: int) -> dict[str, Any]:
+    """The results object of design.md for one policy on one group.
+
+    Landing and net-height errors are over the successful returns (actual minus desired);
+    ``landing_error_median_m`` is the median distance; the spin-error std is over every
+    episode where the policy gave a spin estimate. With no success the error statistics are
+    null.
+
+    Args:
+        errors: the per-episode errors.
+        policy: policy name.
+        group: group name.
+        seed: the evaluation seed.
+
+    Returns:
+        A JSON-ready dict.
+    """
+    ok = errors.success
+    n = int(ok.shape[0])
+    landing = errors.landing_error[ok]
+    height = errors.net_height_error[ok]
+    has = bool(ok.any())
+    failures = {
+        name: int(np.sum(errors.failure == Failure[name.upper()])) for name in FAILURE_NAMES
+    }
+    spin_std = None
+    if errors.spin_error is not None and n > 1:
+        spin_std = _floats(np.std(errors.spin_error, axis=0, ddof=1))
+    return {
+        "policy": policy,
+        "group": group,
+        "episodes": n,
+        "seed": int(seed),
+        "eta": float(ok.mean()) if n else 0.0,
+        "landing_error_mean_m": _floats(landing.mean(axis=0)) if has else None,
+        "landing_error_std_m": _floats(landing.std(axis=0, ddof=1)) if ok.sum() > 1 else None,
+        "landing_error_median_m": float(np.median(np.linalg.norm(landing, axis=1)))
+        if has
+        else None,
+        "net_height_error_mean_m": float(height.mean()) if has else None,
+        "net_height_error_std_m": float(height.std(ddof=1)) if ok.sum() > 1 else None,
+        "spin_error_std_rad_s": spin_std,
+        "mean_reward": float(errors.reward.mean()) if n else 0.0,
+        "failures": failures,
+    }

@@ -1,0 +1,292 @@
+"""The study's report: markdown tables with the paper's figures beside ours, and the figures.
+
+Figures are drawn with matplotlib's Agg backend (no display needed): the moving reward during
+training (the paper's Figs. 4 and 7), histograms of landing and net-height errors (Figs. 5, 8)
+and of spin-estimation errors (Figs. 6, 9).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from spinback.experiments.metrics import EpisodeErrors  # noqa: E402
+
+__all__ = [
+    "PAPER_ETA",
+    "PAPER_NOISY",
+    "figure_errors",
+    "figure_spin_errors",
+    "figure_training",
+    "markdown_report",
+]
+
+#: η of the paper's DRL policy in simulation (§IV-B, §IV-C), per group.
+PAPER_ETA = {
+    "100-0-0-0": 1.0,
+    "300-0-0-0": 0.995,
+    "100-1-1-3": 0.89,
+    "100-2-2-5": 0.835,
+    "300-1-1-3": 0.833,
+    "300-2-2-5": 0.739,
+}
+#: The paper's error spreads under noise (§IV-C: "around" these, for all four noisy groups).
+PAPER_NOISY = {
+    "landing_std_x": 0.32,
+    "landing_std_y": 0.26,
+    "net_std": 0.13,
+    "spin_std_x": 42.0,
+    "spin_std_z": 54.0,
+}
+#: Fig. 6 (noise-free groups): spin error "mostly within ±40 rad/s (±3σ)" for x and z,
+#: "±150 rad/s" about y, i.e. σ ≈ 13 and 50 rad/s.
+PAPER_NOISE_FREE_SPIN_STD = (40 / 3, 150 / 3, 40 / 3)
+
+_POLICY_ORDER = ("drl", "traditional", "fit", "oracle")
+_COLOURS = {"drl": "tab:blue", "traditional": "tab:red", "fit": "tab:green", "oracle": "black"}
+
+
+def _noisy(group: str) -> bool:
+    return any(float(x) > 0 for x in group.split("-")[1:])
+
+
+def _fmt(x: float | None, scale: float = 1.0, digits: int = 0) -> str:
+    return "—" if x is None else f"{scale * x:.{digits}f}"
+
+
+def _by_group(results: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Mapping[str, Any]]]:
+    out: dict[str, dict[str, Mapping[str, Any]]] = {}
+    for r in results:
+        out.setdefault(r["group"], {})[r["policy"]] = r
+    return out
+
+
+def _policies(results: Sequence[Mapping[str, Any]]) -> list[str]:
+    present = {r["policy"] for r in results}
+    return [p for p in _POLICY_ORDER if p in present] + sorted(present - set(_POLICY_ORDER))
+
+
+def markdown_report(
+    results: Sequence[Mapping[str, Any]],
+    *,
+    figures: Sequence[str],
+    run: Mapping[str, Any],
+) -> str:
+    """The report as markdown: one table per metric (paper beside ours), figures, how it ran.
+
+    Args:
+        results: the results objects (design.md), one per group × policy.
+        figures: figure file names relative to the report (``figures/...png``).
+        run: how the run was made: ``command``, ``seed``, ``wall_time_s``, ``machine``,
+            ``episodes``, ``test_episodes``, ``versions`` (and optional ``training_time_s``:
+            group → seconds).
+
+    Returns:
+        The markdown text.
+    """
+    groups = _by_group(results)
+    policies = _policies(results)
+    lines = ["# spinback: the paper's simulation study, reproduced", ""]
+    lines += [
+        f"Each group: the DRL policy trained for {run.get('episodes', '?')} episodes, then every "
+        f"policy evaluated on the same {run.get('test_episodes', '?')} seeded test balls. "
+        "η is the fraction of returns that clear the net and land first inside the opponent's "
+        "half; error statistics are over those returns (actual minus desired). "
+        "The paper's numbers are its DRL policy's.",
+        "",
+        "## η, landing within the table",
+        "",
+        "| group | paper (DRL) | " + " | ".join(policies) + " |",
+        "|---|---|" + "---|" * len(policies),
+    ]
+    for g, by in groups.items():
+        cells = [_fmt(by[p]["eta"], 100, 1) + " %" if p in by else "—" for p in policies]
+        lines.append(f"| {g} | {_fmt(PAPER_ETA.get(g), 100, 1)} % | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "## Landing-error and net-height-error spread (std, mm)",
+        "",
+        "Paper, noisy groups: landing std ≈ 320 mm (x), 260 mm (y); net height ≈ 130 mm.",
+        "",
+        "| group | policy | landing mean x / y | landing std x / y | landing median dist | "
+        "net-height mean / std |",
+        "|---|---|---|---|---|---|",
+    ]
+    for g, by in groups.items():
+        for p in policies:
+            if p not in by:
+                continue
+            r = by[p]
+            mean = r["landing_error_mean_m"] or [None, None]
+            std = r["landing_error_std_m"] or [None, None]
+            lines.append(
+                f"| {g} | {p} | {_fmt(mean[0], 1e3)} / {_fmt(mean[1], 1e3)} | "
+                f"{_fmt(std[0], 1e3)} / {_fmt(std[1], 1e3)} | "
+                f"{_fmt(r['landing_error_median_m'], 1e3)} | "
+                f"{_fmt(r['net_height_error_mean_m'], 1e3)} / "
+                f"{_fmt(r['net_height_error_std_m'], 1e3)} |"
+            )
+    lines += [
+        "",
+        "## Spin-estimation error (std, rad/s), x / y / z",
+        "",
+        "Paper: noise-free ≈ 13 / 50 / 13 (Fig. 6, ±3σ read off as ±40 / ±150 / ±40); "
+        "noisy ≈ 42 / – / 54 (Fig. 9). The traditional method's 'error' is its constant "
+        "spin minus the truth.",
+        "",
+        "| group | " + " | ".join(policies) + " |",
+        "|---|" + "---|" * len(policies),
+    ]
+    for g, by in groups.items():
+        cells = []
+        for p in policies:
+            spin = by.get(p, {}).get("spin_error_std_rad_s")
+            cells.append("—" if spin is None else " / ".join(f"{v:.0f}" for v in spin))
+        lines.append(f"| {g} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "## Failures (count of net / long / wide / short / no-hit)",
+        "",
+        "| group | " + " | ".join(policies) + " |",
+        "|---|" + "---|" * len(policies),
+    ]
+    for g, by in groups.items():
+        cells = []
+        for p in policies:
+            f = by.get(p, {}).get("failures")
+            cells.append("—" if f is None else " / ".join(str(f[k]) for k in f))
+        lines.append(f"| {g} | " + " | ".join(cells) + " |")
+    lines += ["", "## Figures", ""]
+    lines += [f"![{Path(f).stem}]({f})" for f in figures]
+    lines += ["", "## How this run was made", ""]
+    lines.append(f"- command: `{run.get('command', '?')}`")
+    lines.append(f"- seed: {run.get('seed', '?')}")
+    wall = run.get("wall_time_s")
+    lines.append(
+        f"- wall time: {wall:.0f} s" if isinstance(wall, int | float) else "- wall time: ?"
+    )
+    for g, t in (run.get("training_time_s") or {}).items():
+        lines.append(f"- training time {g}: {t:.0f} s")
+    lines.append(f"- machine: {run.get('machine', '?')}")
+    for name, version in (run.get("versions") or {}).items():
+        lines.append(f"- {name} {version}")
+    return "\n".join(lines) + "\n"
+
+
+def figure_training(curves: Mapping[str, tuple[np.ndarray, np.ndarray]], path: Path) -> None:
+    """Moving reward against training episode, one line per group (Figs. 4 and 7).
+
+    Args:
+        curves: group → (episodes (T,), moving reward (T,)).
+        path: PNG file to write.
+    """
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for group, (episodes, reward) in curves.items():
+        ax.plot(episodes, reward, label=group, lw=1.2)
+    ax.set_xlabel("training episode")
+    ax.set_ylabel("moving reward")
+    ax.set_title("Moving reward during training")
+    ax.set_ylim(-1.05, 1.05)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _hist_rows(
+    errors: Mapping[str, Mapping[str, EpisodeErrors]],
+    columns: Sequence[tuple[str, str]],
+    values,  # noqa: ANN001 - (EpisodeErrors, column index) -> array
+    path: Path,
+    title: str,
+    policies: Sequence[str],
+) -> None:
+    groups = list(errors)
+    fig, axes = plt.subplots(
+        len(groups), len(columns), figsize=(3.3 * len(columns), 2.3 * len(groups)), squeeze=False
+    )
+    for i, g in enumerate(groups):
+        for j, (label, unit) in enumerate(columns):
+            ax = axes[i, j]
+            data = {p: values(errors[g][p], j) for p in policies if p in errors[g]}
+            data = {p: d for p, d in data.items() if d is not None and d.size}
+            if data:
+                lo, hi = np.percentile(np.concatenate(list(data.values())), [1, 99])
+                if hi <= lo:
+                    lo, hi = lo - 1, hi + 1
+                bins = np.linspace(lo, hi, 41)
+                for p, d in data.items():
+                    ax.hist(
+                        np.clip(d, lo, hi),
+                        bins=bins,
+                        histtype="step",
+                        lw=1.2,
+                        color=_COLOURS.get(p),
+                        label=p,
+                    )
+            ax.set_title(f"{g}: {label}", fontsize=8)
+            ax.set_xlabel(unit, fontsize=8)
+            ax.tick_params(labelsize=7)
+            if i == 0 and j == 0 and data:
+                ax.legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def figure_errors(
+    errors: Mapping[str, Mapping[str, EpisodeErrors]], path: Path, policies: Sequence[str]
+) -> None:
+    """Histograms of landing error x/y and net-height error per group and policy (Figs. 5, 8).
+
+    Args:
+        errors: group → policy → per-episode errors.
+        path: PNG file to write.
+        policies: which policies to draw.
+    """
+
+    def values(e: EpisodeErrors, j: int) -> np.ndarray:
+        ok = e.success
+        return 1e3 * (e.landing_error[ok, j] if j < 2 else e.net_height_error[ok])
+
+    _hist_rows(
+        errors,
+        [("landing error x", "mm"), ("landing error y", "mm"), ("net-height error", "mm")],
+        values,
+        path,
+        "Errors of the returns that landed in (actual − desired)",
+        policies,
+    )
+
+
+def figure_spin_errors(
+    errors: Mapping[str, Mapping[str, EpisodeErrors]], path: Path, policies: Sequence[str]
+) -> None:
+    """Histograms of the spin-estimation error per axis (Figs. 6, 9).
+
+    Args:
+        errors: group → policy → per-episode errors.
+        path: PNG file to write.
+        policies: which policies to draw (those without a spin estimate are skipped).
+    """
+
+    def values(e: EpisodeErrors, j: int) -> np.ndarray | None:
+        return None if e.spin_error is None else e.spin_error[:, j]
+
+    _hist_rows(
+        errors,
+        [("spin error x", "rad/s"), ("spin error y", "rad/s"), ("spin error z", "rad/s")],
+        values,
+        path,
+        "Spin-estimation error at the hitting plane (estimate − truth)",
+        policies,
+    )
