@@ -25,7 +25,7 @@ def test_markdown_tables_hold_the_results() -> None:
     assert "![a](figures/a.png)" in text
 
 
-def test_figures_are_written(tmp_path) -> None:  # noqa: ANN001
+def test_figures_are_written(tmp_path) -> None:
     errs = {"100-0-0-0": {"drl": _errors(), "oracle": _errors(spin=False)}}
     figure_errors(errs, tmp_path / "e.png", ["drl", "oracle"])
     figure_spin_errors(errs, tmp_path / "s.png", ["drl", "oracle"])

@@ -14,10 +14,10 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from spinback.experiments.metrics import EpisodeErrors  # noqa: E402
+from spinback.experiments.metrics import EpisodeErrors
 
 __all__ = [
     "PAPER_ETA",
@@ -204,7 +204,7 @@ def figure_training(curves: Mapping[str, tuple[np.ndarray, np.ndarray]], path: P
 def _hist_rows(
     errors: Mapping[str, Mapping[str, EpisodeErrors]],
     columns: Sequence[tuple[str, str]],
-    values,  # noqa: ANN001 - (EpisodeErrors, column index) -> array
+    values,  # (EpisodeErrors, column index) -> array or None
     path: Path,
     title: str,
     policies: Sequence[str],
