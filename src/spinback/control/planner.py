@@ -1,0 +1,661 @@
+"""Return planning: the outgoing ball velocity v₁ that lands on a target and crosses the net.
+
+Three tools, all batched over N balls (physics.md §1-§2, world frame of §0):
+
+* :func:`shoot`: a damped Newton shooting solver over the compiled flight
+  :func:`spinback.physics.fly`, for any launch (returns and serves alike).
+* :func:`plan_parabolic`: the paper's drag-free parabola, Eqs. (12)-(13) as corrected.
+* :func:`plan_aerodynamic`: :func:`shoot` on all three components of v₁ under drag and Magnus,
+  started from the parabola.
+
+The landing point is the ball centre's (x, y) at its first descending contact with the plane
+z = r (the target height is z_d = r); the net-pass height is the centre's z where the flight
+crosses y = 0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from spinback.control.types import CommandIssue
+from spinback.physics import BallParams, FlightResult, FlightStatus, PhysicsError, Table, fly
+
+__all__ = ["Plan", "ShotResult", "plan_aerodynamic", "plan_parabolic", "shoot"]
+
+FloatArray = NDArray[np.float64]
+
+_FD_STEP = 1e-6  # m: forward-difference step of the Jacobian, in aim coordinates.
+_MAX_STEP = 1.0  # m: the longest Newton step of the aim point taken at once ...
+_MAX_DV = 3.0  # m/s: ... and the most it may change the launch velocity.
+_MIN_DAMPING = 1e-4  # a ball whose step has been halved below this factor has failed.
+_T_MAX = 3.0  # s: flights that have not landed by then count as failures.
+_SPEED_LIMIT = 40.0  # m/s: launch velocities beyond this are not tried.
+_RESTART_SHIFTS = (0.4, 0.8)  # m: fallback starts of plan_aerodynamic aim this far beyond.
+
+
+@dataclass(frozen=True)
+class ShotResult:
+    """The outcome of :func:`shoot` for N balls (finite everywhere, failures flagged).
+
+    Attributes:
+        v: (N, 3) m/s, the launch velocity found (the last accepted iterate where not
+            converged; ``v_init`` itself where no step was taken).
+        converged: (N,) bool, the residual is within ``tol``.
+        landing: (N, 2) m, landing point (x, y) of ``v`` (0 where the flight did not land).
+        net_z: (N,) m, centre height where the flight of ``v`` crosses y = 0; where it lands
+            before reaching y = 0, the continuation described in :func:`shoot`; 0 where it did
+            not land.
+        net_crossed: (N,) bool, the flight of ``v`` crosses y = 0 before landing.
+        t_flight: (N,) s, time from launch to landing (0 where it did not land).
+        iterations: (N,) int, Newton iterations spent (rejected, damped trials included).
+    """
+
+    v: FloatArray
+    converged: NDArray[np.bool_]
+    landing: FloatArray
+    net_z: FloatArray
+    net_crossed: NDArray[np.bool_]
+    t_flight: FloatArray
+    iterations: NDArray[np.int64]
+
+    def __len__(self) -> int:
+        return int(self.v.shape[0])
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A planned outgoing ball velocity per ball.
+
+    Attributes:
+        v: (N, 3) m/s, the outgoing velocity v₁ just after the stroke (0 where infeasible).
+        feasible: (N,) bool, the plan meets its request (parabola exists; shooting converged).
+        t_flight: (N,) s, planned time from the hit to the landing (0 where infeasible).
+        issue: (N,) int8, :class:`~spinback.control.types.CommandIssue`: ``OK``,
+            ``PLAN_INFEASIBLE`` or ``PLAN_NOT_CONVERGED``.
+        iterations: (N,) int, Newton iterations spent (0 for closed-form plans).
+    """
+
+    v: FloatArray
+    feasible: NDArray[np.bool_]
+    t_flight: FloatArray
+    issue: NDArray[np.int8]
+    iterations: NDArray[np.int64]
+
+    def __len__(self) -> int:
+        return int(self.v.shape[0])
+
+
+# --------------------------------------------------------------------------------------------
+# Input checks
+# --------------------------------------------------------------------------------------------
+
+
+def _rows(x: ArrayLike, width: int, name: str) -> FloatArray:
+    """(N, width) float array from (N, width) or (width,), finite, or a ValueError naming it."""
+    arr = np.asarray(x, dtype=np.float64)
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != width:
+        raise ValueError(f"{name} must have shape (N, {width}), got {np.shape(x)}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} has a non-finite value")
+    return arr
+
+
+def _column(x: ArrayLike, n: int, name: str) -> FloatArray:
+    """(n,) float array from a scalar or an (n,) array, finite."""
+    arr = np.asarray(x, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must be a scalar or have shape ({n},), got {np.shape(x)}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} has a non-finite value")
+    return arr
+
+
+def _batch(n: int, **arrays: FloatArray) -> list[FloatArray]:
+    """Broadcast (1, k) rows to n rows; reject other mismatches."""
+    out = []
+    for name, arr in arrays.items():
+        if arr.shape[0] == 1 and n > 1:
+            arr = np.repeat(arr, n, axis=0)
+        if arr.shape[0] != n:
+            raise ValueError(f"{name} has {arr.shape[0]} rows, expected {n}")
+        out.append(arr)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Drag-free flight: aim point <-> launch velocity
+# --------------------------------------------------------------------------------------------
+
+
+def _vacuum_velocity(
+    p: FloatArray, aim: FloatArray, v_y: FloatArray | None, params: BallParams
+) -> tuple[FloatArray, NDArray[np.bool_], FloatArray]:
+    """Launch velocity whose drag-free flight from ``p`` lands (z = r) on ``aim``.
+
+    ``aim`` is (x_a, y_a) with ``v_y`` given, or (x_a, y_a, H_a) with the height H_a at y = 0
+    also prescribed: then the path is the parabola z = d y² + b y + c through (y_h, z_h),
+    (0, H_a), (y_a, r) (Eq. 12 corrected) and v_y = sign(y_a − y_h) √(−g/(2d)). Then
+    t = (y_a − y_h)/v_y, v_x = (x_a − x_h)/t, v_z = (r − z_h)/t + g t/2 (Eq. 13 corrected).
+
+    Returns:
+        (v (n, 3), ok (n,), t (n,)); rows that are not ok (d ≥ 0, coincident points, t ≤ 0)
+        have v = 0 and t = 0.
+    """
+    x_h, y_h, z_h = p.T
+    x_a, y_a = aim[:, 0], aim[:, 1]
+    r, g = params.r, params.g
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        if v_y is None:
+            h_a = aim[:, 2]
+            d = ((z_h - h_a) / y_h - (r - h_a) / y_a) / (y_h - y_a)
+            ok = np.isfinite(d) & (d < 0.0)
+            v_y = np.sign(y_a - y_h) * np.sqrt(np.where(ok, -g / (2.0 * d), 1.0))
+        else:
+            ok = np.ones(p.shape[0], dtype=bool)
+        t = (y_a - y_h) / v_y
+        v = np.column_stack([(x_a - x_h) / t, v_y, (r - z_h) / t + 0.5 * g * t])
+    ok &= np.isfinite(t) & (t > 0.0) & np.all(np.isfinite(v), axis=1)
+    return np.where(ok[:, None], v, 0.0), ok, np.where(ok, t, 0.0)
+
+
+def _vacuum_aim(
+    p: FloatArray, v: FloatArray, with_net: bool, params: BallParams
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Inverse of :func:`_vacuum_velocity`: where the drag-free flight of ``v`` lands (z = r),
+    and (``with_net``) its height at y = 0 (the parabola continued, whichever side).
+
+    Returns:
+        (aim (n, 2 or 3), ok (n,)); not ok where the flight never reaches z = r descending or
+        v_y = 0.
+    """
+    x_h, y_h, z_h = p.T
+    g, r = params.g, params.r
+    with np.errstate(divide="ignore", invalid="ignore"):
+        root = np.sqrt(v[:, 2] ** 2 + 2.0 * g * (z_h - r))
+        t_land = (v[:, 2] + root) / g
+        cols = [x_h + v[:, 0] * t_land, y_h + v[:, 1] * t_land]
+        if with_net:
+            t_net = -y_h / v[:, 1]
+            cols.append(z_h + v[:, 2] * t_net - 0.5 * g * t_net**2)
+        aim = np.column_stack(cols)
+    ok = (t_land > 0.0) & (v[:, 1] != 0.0) & np.all(np.isfinite(aim), axis=1)
+    return np.where(ok[:, None], aim, 0.0), ok
+
+
+# --------------------------------------------------------------------------------------------
+# Shooting
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Eval:
+    """Flights of a row subset at given aim points."""
+
+    valid: NDArray[np.bool_]
+    v: FloatArray  # (n, 3)
+    residual: FloatArray  # (n, k)
+    landing: FloatArray  # (n, 2)
+    net_z: FloatArray  # (n,)
+    net_crossed: NDArray[np.bool_]
+    t: FloatArray  # (n,)
+
+
+class _Shooter:
+    """The flights of one :func:`shoot` call: aim point → launch velocity → residual."""
+
+    def __init__(
+        self,
+        p: FloatArray,
+        v_y: FloatArray | None,
+        w: FloatArray,
+        target: FloatArray,
+        net_height: FloatArray | None,
+        params: BallParams,
+        table: Table,
+        dt: float,
+    ) -> None:
+        self.p, self.v_y, self.w = p, v_y, w
+        self.target, self.net_height = target, net_height
+        self.params, self.dt = params, dt
+        # The net is made transparent (a 1e-9 m net stops nothing above the table plane), so that
+        # iterates through the net still land; whether the answer clears it is the caller's call.
+        self.table = dataclasses.replace(table, net_height=1e-9)
+
+    def evaluate(self, rows: NDArray[np.intp], aim: FloatArray) -> _Eval:
+        """Fly the balls ``rows`` launched toward the aim points ``aim`` (n, k)."""
+        n = rows.size
+        v_y = None if self.v_y is None else self.v_y[rows]
+        v, ok, _ = _vacuum_velocity(self.p[rows], aim, v_y, self.params)
+        ok &= np.linalg.norm(v, axis=1) <= _SPEED_LIMIT
+        res, ok = self._fly(rows, np.where(ok[:, None], v, 0.0), ok)
+        landed = ok & (res.status == FlightStatus.LANDED)
+        landing = np.where(landed[:, None], res.p[:, :2], 0.0)
+        crossed = res.net_crossed & landed
+        valid = landed
+        residual = np.zeros((n, aim.shape[1]))
+        residual[:, :2] = landing - self.target[rows]
+        net_z = np.where(crossed, res.net_p[:, 2], 0.0)
+        if self.net_height is not None:
+            # Where the ball lands before y = 0, continue it from the landing state to y = 0 under
+            # gravity alone: equal in value and slope to the true crossing as the landing point
+            # reaches the net, and exactly the flight's own parabola without drag and Magnus.
+            vy = res.v[:, 1]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                tau = -res.p[:, 1] / vy
+                virtual = res.p[:, 2] + res.v[:, 2] * tau - 0.5 * self.params.g * tau**2
+            valid = landed & (crossed | (np.isfinite(tau) & (tau >= 0.0)))
+            net_z = np.where(crossed, net_z, np.where(valid, virtual, 0.0))
+            residual[:, 2] = net_z - self.net_height[rows]
+        residual[~valid] = 0.0
+        return _Eval(
+            valid=valid,
+            v=v,
+            residual=residual,
+            landing=np.where(valid[:, None], landing, 0.0),
+            net_z=np.where(valid, net_z, 0.0),
+            net_crossed=crossed & valid,
+            t=np.where(valid, res.t, 0.0),
+        )
+
+    def _fly(
+        self, rows: NDArray[np.intp], v: FloatArray, ok: NDArray[np.bool_]
+    ) -> tuple[FlightResult, NDArray[np.bool_]]:
+        """Fly, treating a ball whose flight diverges (leaves the world box) as invalid."""
+        ok = ok.copy()
+        while True:
+            try:
+                res = fly(
+                    self.p[rows],
+                    np.where(ok[:, None], v, 0.0),
+                    self.w[rows],
+                    self.params,
+                    table=self.table,
+                    dt=self.dt,
+                    t_max=_T_MAX,
+                    stop_on_table=True,
+                )
+            except PhysicsError as err:  # rare: a wild trial, e.g. a 30 m lob without drag
+                ok[err.index] = False
+                continue
+            return res, ok
+
+    def limit(
+        self,
+        rows: NDArray[np.intp],
+        aim: FloatArray,
+        step: FloatArray,
+        scale: FloatArray,
+        v: FloatArray,
+    ) -> FloatArray:
+        """The trial aim ``aim + scale·step``, shortened until its velocity moves ≤ 3 m/s.
+
+        The aim → velocity map steepens near flat paths (1 m of aim can mean 20 m/s), so the
+        step is also bounded in velocity: a few closed-form shrinks, no flights.
+        """
+        v_y = None if self.v_y is None else self.v_y[rows]
+        scale = scale.copy()
+        for _ in range(8):
+            trial = aim + scale[:, None] * step
+            v_trial, ok, _ = _vacuum_velocity(self.p[rows], trial, v_y, self.params)
+            dv = np.where(ok, np.linalg.norm(v_trial - v, axis=1), np.inf)
+            far = dv > _MAX_DV
+            if not far.any():
+                break
+            scale[far] *= np.where(np.isfinite(dv[far]), 0.9 * _MAX_DV / dv[far], 0.5)
+        return aim + scale[:, None] * step
+
+    def jacobian(
+        self,
+        rows: NDArray[np.intp],
+        aim: FloatArray,
+        residual: FloatArray,
+        crossed: NDArray[np.bool_],
+    ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Forward-difference Jacobian (n, k, k) at ``aim`` (one flight per column) and validity.
+
+        ``residual`` and ``crossed`` are those of the flights at ``aim``.
+        """
+        k = aim.shape[1]
+        jac = np.zeros((rows.size, k, k))
+        ok = np.ones(rows.size, dtype=bool)
+        for j in range(k):
+            shifted = aim.copy()
+            shifted[:, j] += _FD_STEP
+            ev = self.evaluate(rows, shifted)
+            # A column across an event change (landing lost, net crossing lost) is unusable.
+            ok &= ev.valid & (ev.net_crossed == crossed)
+            jac[:, :, j] = (ev.residual - residual) / _FD_STEP
+        return jac, ok
+
+
+def _newton_step(
+    jac: FloatArray,
+    residual: FloatArray,
+    crossed: NDArray[np.bool_],
+    aim: FloatArray,
+    net_height: FloatArray | None,
+) -> FloatArray:
+    """Newton step −J⁻¹F (pseudo-inverse, finite for singular J), (n, k).
+
+    A ball that lands before the net has only a stand-in net height, which guides Newton
+    poorly (it sits below the table plane); there the aimed net height is reset to the
+    requested one and the aimed landing point moves by the landing rows of the Newton system.
+    """
+    jac = jac.copy()
+    rhs = residual.copy()
+    if net_height is not None:
+        short = ~crossed
+        jac[short, 2, :] = (0.0, 0.0, 1.0)
+        rhs[short, 2] = aim[short, 2] - net_height[short]
+    return -np.einsum("nij,nj->ni", np.linalg.pinv(jac), rhs)
+
+
+def _size(residual: FloatArray) -> FloatArray:
+    """The error measure: max(landing distance, |net-height error|), (n,) m."""
+    dist = np.hypot(residual[:, 0], residual[:, 1])
+    if residual.shape[1] == 3:
+        dist = np.maximum(dist, np.abs(residual[:, 2]))
+    return dist
+
+
+def shoot(
+    p: ArrayLike,
+    v_init: ArrayLike,
+    w: ArrayLike,
+    target: ArrayLike,
+    params: BallParams,
+    *,
+    net_height: ArrayLike | None = None,
+    table: Table | None = None,
+    dt: float = 0.008,
+    tol: float = 1e-4,
+    max_iter: int = 20,
+) -> ShotResult:
+    """Launch velocities that land on ``target`` (and pass y = 0 at ``net_height``), batched.
+
+    Flights are those of :func:`spinback.physics.fly` with ``stop_on_table=True`` (RK4 at
+    ``dt`` with exact event location): the landing is the first descending contact of the
+    centre with the plane z = r, anywhere on that plane. The net is transparent during the
+    solve, so that iterates through it still land; the answer's ``net_z`` tells whether it
+    clears the net (z ≥ net top + r).
+
+    With ``net_height=None`` the unknowns are (v_x, v_z), with v_y kept from ``v_init``, and the
+    equations are landing (x, y) = target. Otherwise all three components are unknown and
+    the net-pass height is the third equation. Where a flight lands before it reaches y = 0,
+    its net-pass height is the continuation of its landing state to y = 0 under gravity alone,
+    a stand-in that steers the iteration toward real crossings.
+
+    The unknowns are not v itself but the *aim point* of v: where its drag-free flight would
+    land (and its height at y = 0), mapped to v in closed form by the corrected Eqs. (12)-(13).
+    Without drag and Magnus the residual is then the aim point minus the target, so the
+    Jacobian is the identity, and with them it stays close to it: Newton is well conditioned
+    even for lobs, where the (v_y, v_z) → (landing y, net height) map nearly folds.
+
+    Newton's method with a forward-difference Jacobian (step 1e-6 m, one ``fly`` call per
+    column for the whole batch), steps limited to 1 m of aim and 3 m/s of v, a damping factor
+    per ball that is halved when a trial does not reduce the residual norm (or does not land)
+    and doubled back toward 1 when it does. Each iteration makes one trial flight and the
+    Jacobian flights of the balls that moved: 3 (two unknowns) or 4 ``fly`` calls per
+    iteration for the batch. Converged and failed balls are frozen.
+
+    Args:
+        p: launch points, (N, 3) m.
+        v_init: initial guesses, (N, 3) m/s (their v_y is kept when ``net_height`` is None).
+            A guess whose drag-free flight never lands is replaced by the drag-free shot at
+            the target itself.
+        w: spins in flight, (N, 3) rad/s.
+        target: landing points (x, y), (N, 2) m.
+        params: ball parameters.
+        net_height: (N,) m (or a scalar), centre height at y = 0, or None.
+        table: table geometry (the net is ignored during the solve).
+        dt: flight step, s.
+        tol: convergence threshold, m, on max(landing distance, |net-height error|). Reaches
+            1e-10 m (the flights are deterministic).
+        max_iter: iterations per ball.
+
+    Returns:
+        A :class:`ShotResult`; balls that never land, lose their net crossing for good, or do
+        not converge within ``max_iter`` have ``converged`` False and finite values.
+
+    Raises:
+        ValueError: bad shapes, non-finite inputs, non-positive ``tol``/``dt``, negative
+            ``max_iter``.
+    """
+    p_a = _rows(p, 3, "p")
+    v_a = _rows(v_init, 3, "v_init")
+    w_a = _rows(w, 3, "w")
+    tgt = _rows(target, 2, "target")
+    n = max(p_a.shape[0], v_a.shape[0], w_a.shape[0], tgt.shape[0])
+    p_a, v_a, w_a, tgt = _batch(n, p=p_a, v_init=v_a, w=w_a, target=tgt)
+    h_a = None if net_height is None else _column(net_height, n, "net_height")
+    if not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be positive, got {tol!r}")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be positive, got {dt!r}")
+    if int(max_iter) != max_iter or max_iter < 0:
+        raise ValueError(f"max_iter must be a non-negative integer, got {max_iter!r}")
+
+    v_y = v_a[:, 1].copy() if h_a is None else None
+    shooter = _Shooter(p_a, v_y, w_a, tgt, h_a, params, table or Table(), float(dt))
+    aim, aim_ok = _vacuum_aim(p_a, v_a, h_a is not None, params)
+    fallback = tgt if h_a is None else np.column_stack([tgt, h_a])
+    aim = np.where(aim_ok[:, None], aim, fallback)
+
+    all_rows = np.arange(n)
+    ev = shooter.evaluate(all_rows, aim)
+    state = {f.name: getattr(ev, f.name).copy() for f in dataclasses.fields(ev)}
+    # Where v_init itself was used, report it exactly (the aim round trip is exact to ~1 ulp).
+    state["v"][aim_ok] = v_a[aim_ok]
+    residual = state["residual"]
+    merit = np.where(ev.valid, np.linalg.norm(residual, axis=1), np.inf)
+    converged = ev.valid & (_size(residual) <= tol)
+    failed = ~ev.valid
+    iterations = np.zeros(n, dtype=np.int64)
+    damping = np.ones(n)
+    k = aim.shape[1]
+    jac = np.zeros((n, k, k))
+    stale = np.ones(n, dtype=bool)  # the Jacobian is not that of the current iterate
+
+    for _ in range(int(max_iter)):
+        rows = np.flatnonzero(~converged & ~failed & stale)
+        if rows.size:
+            jac[rows], ok = shooter.jacobian(
+                rows, aim[rows], residual[rows], state["net_crossed"][rows]
+            )
+            failed[rows[~ok]] = True
+            stale[rows] = False
+        rows = np.flatnonzero(~converged & ~failed)
+        if rows.size == 0:
+            break
+        iterations[rows] += 1
+        step = _newton_step(
+            jac[rows],
+            residual[rows],
+            state["net_crossed"][rows],
+            aim[rows],
+            None if h_a is None else h_a[rows],
+        )
+        norm = np.linalg.norm(step, axis=1)
+        scale = np.minimum(1.0, _MAX_STEP / np.maximum(norm, 1e-300)) * damping[rows]
+        trial = shooter.limit(rows, aim[rows], step, scale, state["v"][rows])
+        tev = shooter.evaluate(rows, trial)
+        t_merit = np.where(tev.valid, np.linalg.norm(tev.residual, axis=1), np.inf)
+        better = t_merit < merit[rows]
+        acc, rej = rows[better], rows[~better]
+        aim[acc] = trial[better]
+        for name, value in state.items():
+            value[acc] = getattr(tev, name)[better]
+        merit[acc] = t_merit[better]
+        stale[acc] = True
+        damping[acc] = np.minimum(1.0, 2.0 * damping[acc])
+        damping[rej] *= 0.5
+        failed[rej[damping[rej] < _MIN_DAMPING]] = True
+        converged[acc] = _size(residual[acc]) <= tol
+
+    return ShotResult(
+        v=state["v"],
+        converged=converged,
+        landing=state["landing"],
+        net_z=state["net_z"],
+        net_crossed=state["net_crossed"],
+        t_flight=state["t"],
+        iterations=iterations,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Planners
+# --------------------------------------------------------------------------------------------
+
+
+def _plan_inputs(
+    hit_point: ArrayLike, target: ArrayLike, net_height: ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    hit = _rows(hit_point, 3, "hit_point")
+    tgt = _rows(target, 2, "target")
+    n = max(hit.shape[0], tgt.shape[0])
+    hit, tgt = _batch(n, hit_point=hit, target=tgt)
+    return hit, tgt, _column(net_height, n, "net_height")
+
+
+def plan_parabolic(
+    hit_point: ArrayLike, target: ArrayLike, net_height: ArrayLike, params: BallParams
+) -> Plan:
+    """The paper's drag-free plan, Eqs. (12)-(13) as corrected (physics.md §1, §2).
+
+    The parabola z = d y² + b y + c through the hit point (y_h, z_h), the net point (0, z_n) and
+    the landing point (y_d, r):
+    d = [(z_h − z_n)/(y_h − y_n) − (r − z_n)/(y_d − y_n)] / (y_h − y_d),
+    b = (z_h − z_n)/(y_h − y_n) − d (y_h + y_n), with y_n = 0. Then
+    v_y = sign(y_d − y_h) √(−g/(2d)), t_d = (y_d − y_h)/v_y, v_x = (x_d − x_h)/t_d,
+    v_z = (r − z_h)/t_d + g t_d/2. In a vacuum the ball then lands exactly on the target.
+
+    It needs d < 0 (the path bends down) and the net between the hit and the target
+    (y_h y_d < 0); other balls are flagged ``PLAN_INFEASIBLE`` with v = 0 and t_flight = 0.
+    Whether z_n clears the net is not checked here.
+
+    Args:
+        hit_point: ball centre at the stroke, (N, 3) m.
+        target: landing point (x_d, y_d), (N, 2) m; the landing height is z_d = r.
+        net_height: (N,) m (or a scalar), centre height z_n at y = 0.
+        params: ball parameters (g, r).
+
+    Returns:
+        A :class:`Plan`; ``plan.v`` is v₁ (design.md's ``v1 = plan_parabolic(...)``).
+
+    Raises:
+        ValueError: bad shapes or non-finite inputs.
+    """
+    hit, tgt, z_n = _plan_inputs(hit_point, target, net_height)
+    v, ok, t_d = _vacuum_velocity(hit, np.column_stack([tgt, z_n]), None, params)
+    ok &= hit[:, 1] * tgt[:, 1] < 0.0
+    issue = np.where(ok, CommandIssue.OK, CommandIssue.PLAN_INFEASIBLE).astype(np.int8)
+    return Plan(
+        v=np.where(ok[:, None], v, 0.0),
+        feasible=ok,
+        t_flight=np.where(ok, t_d, 0.0),
+        issue=issue,
+        iterations=np.zeros(hit.shape[0], dtype=np.int64),
+    )
+
+
+def plan_aerodynamic(
+    hit_point: ArrayLike,
+    target: ArrayLike,
+    net_height: ArrayLike,
+    spin_after: ArrayLike,
+    params: BallParams,
+    *,
+    v_init: ArrayLike | None = None,
+    table: Table | None = None,
+    dt: float = 0.008,
+    tol: float = 1e-4,
+    max_iter: int = 20,
+) -> Plan:
+    """The v₁ that lands on the target and crosses y = 0 at ``net_height`` under drag + Magnus.
+
+    :func:`shoot` on all three components of v₁ with the ball spinning at ``spin_after`` in
+    flight. Starts, each tried only on the balls that have not converged yet: ``v_init`` if
+    given; the drag-free parabola of :func:`plan_parabolic`; the parabolas aimed 0.4 and
+    0.8 m beyond the target (drag makes the parabola land ~0.4 m short, physics.md §3(c)).
+
+    The spin the racket leaves depends on v₁, so a caller that wants a consistent flight
+    iterates: plan, solve the racket, re-plan with the racket's residual spin, which is what
+    :func:`spinback.control.inverse.plan_stroke` does.
+
+    Args:
+        hit_point: ball centre at the stroke, (N, 3) m.
+        target: landing point (x_d, y_d), (N, 2) m (landing height r).
+        net_height: (N,) m (or a scalar), centre height at y = 0.
+        spin_after: (N, 3) rad/s, the spin of the return in flight.
+        params: ball parameters.
+        v_init: (N, 3) m/s, initial guesses (e.g. the previous plan), or None.
+        table: table geometry.
+        dt: flight step, s (that of the flights the plan will be judged with).
+        tol: m, on max(landing distance, |net-height error|); the default is 0.1 mm.
+        max_iter: Newton iterations per ball and start.
+
+    Returns:
+        A :class:`Plan`. ``t_flight`` is the flight's landing time and ``iterations`` the
+        Newton iterations over all starts tried. Balls that did not converge from any start
+        are flagged ``PLAN_NOT_CONVERGED`` and keep the iterate of their first start (finite).
+
+    Raises:
+        ValueError: bad shapes or non-finite inputs.
+    """
+    hit, tgt, z_n = _plan_inputs(hit_point, target, net_height)
+    n = hit.shape[0]
+    (spin,) = _batch(n, spin_after=_rows(spin_after, 3, "spin_after"))
+    ahead = np.sign(tgt[:, 1] - hit[:, 1])
+    starts: list[FloatArray] = []
+    if v_init is not None:
+        starts.append(_batch(n, v_init=_rows(v_init, 3, "v_init"))[0])
+    for shift in (0.0, *_RESTART_SHIFTS):
+        beyond = tgt.copy()
+        beyond[:, 1] += shift * ahead
+        # An infeasible parabola (v = 0) makes shoot start from the target's own parabola or
+        # flag the ball.
+        starts.append(plan_parabolic(hit, beyond, z_n, params).v)
+
+    v = np.zeros((n, 3))
+    t_flight = np.zeros(n)
+    converged = np.zeros(n, dtype=bool)
+    iterations = np.zeros(n, dtype=np.int64)
+    todo = np.arange(n)
+    for attempt, start in enumerate(starts):
+        shot = shoot(
+            hit[todo],
+            start[todo],
+            spin[todo],
+            tgt[todo],
+            params,
+            net_height=z_n[todo],
+            table=table,
+            dt=dt,
+            tol=tol,
+            max_iter=max_iter,
+        )
+        keep = shot.converged | (attempt == 0)
+        v[todo[keep]] = shot.v[keep]
+        t_flight[todo[keep]] = shot.t_flight[keep]
+        converged[todo] = shot.converged
+        iterations[todo] += shot.iterations
+        todo = todo[~shot.converged]
+        if todo.size == 0:
+            break
+    issue = np.where(converged, CommandIssue.OK, CommandIssue.PLAN_NOT_CONVERGED)
+    return Plan(
+        v=v,
+        feasible=converged,
+        t_flight=t_flight,
+        issue=issue.astype(np.int8),
+        iterations=iterations,
+    )
