@@ -9,3 +9,16 @@ estimation, non-learning policies), ``env`` (serves, observations, episodes, rew
 __version__ = "0.1.0"
 
 __all__ = ["__version__"]
+
+# Gymnasium registration: `import spinback; gym.make("spinback/ReturnBall-v0")`. The entry points
+# are strings, so nothing of spinback.env is imported until an env is made. One-step episodes:
+# no max_episode_steps.
+from gymnasium.envs.registration import register as _register
+from gymnasium.envs.registration import registry as _registry
+
+if "spinback/ReturnBall-v0" not in _registry:
+    _register(
+        id="spinback/ReturnBall-v0",
+        entry_point="spinback.env.gym:ReturnBallEnv",
+        vector_entry_point="spinback.env.gym:ReturnBallVectorEnv",
+    )

@@ -20,17 +20,21 @@ from spinback.physics.flight import (
     fly,
     integrate,
 )
+from spinback.physics.outcome import Failure, ReturnOutcome, classify_return
 from spinback.physics.params import BallParams, Table
 
 __all__ = [
     "BallParams",
+    "Failure",
     "FlightResult",
     "FlightStatus",
     "PhysicsError",
+    "ReturnOutcome",
     "Table",
     "acceleration",
     "alpha_beta_from_normal",
     "approaches_racket",
+    "classify_return",
     "fly",
     "integrate",
     "normal_from_alpha_beta",

@@ -1,0 +1,143 @@
+"""What the robot's cameras see of a serve: the first K ball positions, with noise.
+
+Positions are exact samples of the serve's flight (:func:`spinback.physics.fly`, RK4 with
+exact bounce location; ``substeps`` > 1 samples a finer integration) at
+t_k = latency + k·interval, k = 0..K−1 (8 ms and K = 20 by default, as the paper; 5 ms for a
+200 Hz camera). Then each coordinate gets independent uniform noise in ±noise_mm (per axis,
+the group's nx, ny, nz), and each frame is dropped (its row set to NaN) with probability
+``drop_prob``.
+
+``latency`` models a camera whose first frame comes ``latency`` seconds after the launch while
+the policy still stamps frame k as k·interval: the whole window is shifted later in the flight.
+It is 0 by default (the paper's setting). Dropped frames are the one place NaN is meant to
+appear: consumers that need finite input must mask those rows.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from spinback.env._rng import RngLike, check_rng, uniform01
+from spinback.env.serve import ServeBatch
+from spinback.physics import BallParams, FlightStatus, fly
+
+__all__ = ["observe", "true_positions"]
+
+FloatArray = NDArray[np.float64]
+
+
+def _check(name: str, value: float, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if (value <= 0) if positive else (value < 0):
+        sign = "positive" if positive else "non-negative"
+        raise ValueError(f"{name} must be {sign}, got {value!r}")
+    return float(value)
+
+
+def true_positions(
+    serves: ServeBatch,
+    params: BallParams,
+    *,
+    n_points: int = 20,
+    interval: float = 0.008,
+    latency: float = 0.0,
+    substeps: int = 1,
+) -> FloatArray:
+    """Exact ball positions at t = latency + k·interval, k < n_points, (N, n_points, 3) m.
+
+    The flight is RK4 at dt = interval / substeps. With ``latency`` > 0 the ball is first flown
+    to t = latency (steps of at most ``interval`` that divide it), then sampled from there.
+    A serve whose flight ends inside the window (it cannot for the default serves) repeats its
+    final position.
+
+    Args:
+        serves: N serves.
+        params: ball parameters.
+        n_points: K, number of positions, ≥ 1.
+        interval: s, time between positions.
+        latency: s, ≥ 0, time of the first position after the launch.
+        substeps: integration steps per interval (≥ 1).
+
+    Returns:
+        (N, n_points, 3) m.
+    """
+    if int(n_points) != n_points or n_points < 1:
+        raise ValueError(f"n_points must be a positive integer, got {n_points!r}")
+    if int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+    interval = _check("interval", interval, positive=True)
+    latency = _check("latency", latency)
+    n_points, substeps = int(n_points), int(substeps)
+    p, v, w = serves.p0, serves.v0, serves.w0
+    if len(serves) == 0:
+        return np.zeros((0, n_points, 3))
+    if latency > 0:
+        k = max(1, math.ceil(latency / interval - 1e-12))
+        pre = fly(p, v, w, params, dt=latency / k, t_max=latency)
+        p, v, w = pre.p, pre.v, pre.w
+        ended = pre.status != FlightStatus.TIMEOUT
+    dt = interval / substeps
+    # fly takes ceil(t_max/dt) steps; the window needs (n_points − 1)·substeps of them.
+    n_steps = max(1, (n_points - 1) * substeps)
+    res = fly(p, v, w, params, dt=dt, t_max=n_steps * dt, n_record=n_steps + 1)
+    pos = res.positions[:, ::substeps][:, :n_points]
+    if latency > 0 and ended.any():
+        pos[ended] = p[ended][:, None, :]
+    return pos
+
+
+def observe(
+    serves: ServeBatch,
+    rng: RngLike,
+    *,
+    params: BallParams,
+    n_points: int = 20,
+    interval: float = 0.008,
+    noise_mm: ArrayLike = (0.0, 0.0, 0.0),
+    drop_prob: float = 0.0,
+    latency: float = 0.0,
+    substeps: int = 1,
+) -> FloatArray:
+    """The observed positions of N serves: exact samples plus uniform noise and dropped frames.
+
+    Random numbers per ball, in order: n_points × 3 noise uniforms, then (only if
+    ``drop_prob`` > 0) n_points drop uniforms. With one generator per ball, ball i's
+    observation depends on ``rng[i]`` alone.
+
+    Args:
+        serves: N serves.
+        rng: a numpy Generator, or a sequence of N of them (one per ball).
+        params: ball parameters.
+        n_points: K, positions per serve.
+        interval: s, time between positions (frame k is stamped k·interval).
+        noise_mm: (3,) mm, half-widths of the uniform noise on x, y, z.
+        drop_prob: probability in [0, 1) that a frame is lost (its row becomes NaN).
+        latency: s, ≥ 0, how late the first frame really is (module docstring).
+        substeps: integration steps per interval for the exact positions.
+
+    Returns:
+        (N, n_points, 3) m, float64.
+    """
+    noise = np.asarray(noise_mm, dtype=np.float64)
+    if noise.shape != (3,) or not np.all(np.isfinite(noise)) or np.any(noise < 0):
+        raise ValueError(f"noise_mm must be three non-negative numbers, got {noise_mm!r}")
+    drop_prob = _check("drop_prob", drop_prob)
+    if drop_prob >= 1.0:
+        raise ValueError(f"drop_prob must lie in [0, 1), got {drop_prob!r}")
+    n = len(serves)
+    check_rng(rng, n)
+    pos = true_positions(
+        serves, params, n_points=n_points, interval=interval, latency=latency, substeps=substeps
+    )
+    rows = np.arange(n)
+    k = pos.shape[1]
+    u = uniform01(rng, rows, (k, 3))
+    pos = pos + (2.0 * u - 1.0) * (noise * 1e-3)
+    if drop_prob > 0:
+        dropped = uniform01(rng, rows, (k,)) < drop_prob
+        pos[dropped] = np.nan
+    return pos

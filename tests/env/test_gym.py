@@ -1,0 +1,196 @@
+"""Gymnasium contract: check_env, gym.make, dm_control-style sanity, vector env = N scalar envs."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+import spinback  # noqa: F401  (registers spinback/ReturnBall-v0)
+from spinback.env.episode import TaskConfig, play, sample_tasks
+from spinback.env.gym import EnvConfig, ReturnBallEnv, ReturnBallVectorEnv, action_to_command
+from spinback.physics import BallParams, Failure, normal_from_alpha_beta
+
+PARAMS = BallParams()
+MODES = ["racket", "spin"]
+
+
+def needs_solver(action: str) -> None:
+    import spinback.control.planner as planner
+
+    if action == "spin" and not hasattr(planner, "plan_stroke"):
+        pytest.skip("plan_stroke not written yet")
+
+
+@pytest.mark.parametrize("action", MODES)
+@pytest.mark.parametrize("random_target", [False, True])
+def test_check_env(action: str, random_target: bool) -> None:
+    needs_solver(action)
+    env = ReturnBallEnv(group="300-2-2-5", action=action, random_target=random_target)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=True)
+    dim = 60 + (3 if random_target else 0)
+    assert env.observation_space.shape == (dim,) and env.observation_space.dtype == np.float32
+    assert np.all(np.isfinite(env.observation_space.low))
+    assert np.all(np.isfinite(env.observation_space.high))
+    assert env.action_space.shape == ((3,) if action == "spin" else (5,))
+    assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
+
+
+def test_make_round_trip() -> None:
+    env = gym.make("spinback/ReturnBall-v0", action="racket", group="100-1-1-3")
+    assert env.spec is not None and env.spec.max_episode_steps is None
+    assert isinstance(env.unwrapped, ReturnBallEnv)
+    assert env.unwrapped.config.task.group.name == "100-1-1-3"
+    obs, info = env.reset(seed=3)
+    assert env.observation_space.contains(obs)
+    assert set(info) >= {"target", "net_height_target", "hit_p", "hit_v", "hit_w", "hit_t"}
+    obs2, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert terminated is True and truncated is False
+    assert isinstance(reward, float) and -1.0 <= reward <= 1.0
+    np.testing.assert_array_equal(obs2, obs)
+    assert info["failure"] in {int(f) for f in Failure}
+    assert isinstance(info["success"], bool)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.unwrapped.step(env.action_space.sample())
+    env.close()
+
+
+def rollout(env: gym.Env, seed: int, n: int) -> list:
+    out = []
+    env.action_space.seed(seed)
+    obs, _ = env.reset(seed=seed)
+    for _ in range(n):
+        a = env.action_space.sample()
+        _, r, _, _, info = env.step(a)
+        out.append((obs, a, r, info["failure"]))
+        obs, _ = env.reset()
+    return out
+
+
+def test_dm_control_style_sanity() -> None:
+    env = ReturnBallEnv(action="racket", group="300-2-2-5", random_target=True)
+    # Same seed, same rollout; another seed, another.
+    a, b, c = rollout(env, 7, 5), rollout(env, 7, 5), rollout(env, 8, 5)
+    for (oa, aa, ra, fa), (ob, ab, rb, fb) in zip(a, b, strict=True):
+        np.testing.assert_array_equal(oa, ob)
+        np.testing.assert_array_equal(aa, ab)
+        assert ra == rb and fa == fb
+    assert not np.array_equal(a[0][0], c[0][0])
+    # Observations do not share memory (with each other or with the env's state).
+    o1, _ = env.reset(seed=1)
+    o2, _, _, _, _ = env.step(env.action_space.sample())
+    o3, _ = env.reset()
+    assert not np.shares_memory(o1, o2) and not np.shares_memory(o1, o3)
+    o1_copy = o1.copy()
+    o2[:] = 0.0
+    np.testing.assert_array_equal(o1, o1_copy)
+    # No observation element is constant, and the initial state is random.
+    obs = np.stack([env.reset(seed=s)[0] for s in range(40)])
+    assert np.all(obs.std(axis=0) > 0)
+    assert len({o.tobytes() for o in obs}) == 40
+
+
+def test_action_mapping_racket_mode() -> None:
+    tasks = sample_tasks(4, TaskConfig(), np.random.default_rng(0), PARAMS)
+    cfg = EnvConfig(task=tasks.config, action="racket")
+    a = np.array(
+        [
+            [0.1, -0.2, 0.05, 0.8, 0.1],
+            [1.0, 1.0, 1.0, 0.0, 0.0],
+            [2.0, -3.0, 0.0, 1.5, -2.0],
+            [0.0, 0.0, 0.0, -1.0, 1.0],
+        ]
+    )
+    cmd = action_to_command(a, tasks, cfg, PARAMS)
+    np.testing.assert_allclose(cmd.velocity[0], [1.0, -2.0, 0.5])
+    np.testing.assert_allclose(cmd.normal[0], normal_from_alpha_beta(0.4 * np.pi, 0.05 * np.pi))
+    np.testing.assert_allclose(np.linalg.norm(cmd.normal, axis=1), 1.0)
+    # |V_R| = 17.3 m/s > 10 m/s: too fast for the robot (Table 2).
+    np.testing.assert_array_equal(cmd.feasible, [True, False, False, True])
+    np.testing.assert_allclose(cmd.velocity[2], [10.0, -10.0, 0.0])  # clipped to [-1, 1]
+    np.testing.assert_allclose(cmd.alpha[2], np.pi / 2)
+    res = play(tasks, cmd, PARAMS)
+    assert res.outcome.failure[1] == Failure.NO_HIT
+    with pytest.raises(ValueError, match="shape"):
+        action_to_command(a[:, :3], tasks, cfg, PARAMS)
+    with pytest.raises(ValueError, match="non-finite"):
+        action_to_command(np.full((4, 5), np.nan), tasks, cfg, PARAMS)
+
+
+def test_config_checks() -> None:
+    with pytest.raises(ValueError, match="action"):
+        ReturnBallEnv(action="torque")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="drop_prob"):
+        ReturnBallEnv(task=TaskConfig(drop_prob=0.1), action="racket")
+    with pytest.raises(ValueError, match="W = 0"):
+        ReturnBallEnv(group="0-0-0-0", action="spin")
+    with pytest.raises(ValueError, match="render_mode"):
+        ReturnBallEnv(action="racket", render_mode="human")
+    assert ReturnBallEnv(group="300-0-0-0").config.spin_scale == 300.0
+
+
+@pytest.mark.parametrize("action", MODES)
+def test_vector_env_equals_scalar_envs(action: str) -> None:
+    needs_solver(action)
+    n = 3
+    kwargs = {"action": action, "group": "300-1-1-3", "random_target": True}
+    vec = ReturnBallVectorEnv(n, **kwargs)
+    assert vec.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    ref = SyncVectorEnv(
+        [lambda: ReturnBallEnv(**kwargs) for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP
+    )
+    obs_v, info_v = vec.reset(seed=10)
+    obs_r, info_r = ref.reset(seed=10)
+    np.testing.assert_array_equal(obs_v, obs_r)
+    _assert_infos_equal(info_v, info_r)
+    rng = np.random.default_rng(0)
+    for _ in range(2):
+        actions = rng.uniform(-1, 1, vec.action_space.shape).astype(np.float32)
+        out_v = vec.step(actions)
+        out_r = ref.step(actions)
+        for x, y in zip(out_v[:4], out_r[:4], strict=True):
+            np.testing.assert_array_equal(x, y)
+        _assert_infos_equal(out_v[4], out_r[4])
+    # reset(seed=s) gives sub-env i the episodes of a scalar env seeded s + i.
+    single = ReturnBallEnv(**kwargs)
+    o, _ = single.reset(seed=12)
+    np.testing.assert_array_equal(vec.reset(seed=10)[0][2], o)
+    assert vec.observation_space.shape == (n, 63)
+    assert vec.action_space.shape == (n, 3 if action == "spin" else 5)
+    vec.close()
+    ref.close()
+
+
+def test_make_vec() -> None:
+    vec = gym.make_vec(
+        "spinback/ReturnBall-v0",
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        action="racket",
+    )
+    obs, _ = vec.reset(seed=0)
+    assert obs.shape == (2, 60) and obs.dtype == np.float32
+    _, rew, term, trunc, info = vec.step(vec.action_space.sample())
+    assert term.all() and not trunc.any() and rew.shape == (2,)
+    assert info["_final_info"].all() and "failure" in info["final_info"]
+    vec.close()
+
+
+def _assert_infos_equal(a: dict, b: dict) -> None:
+    assert set(a) == set(b)
+    for key in a:
+        x, y = a[key], b[key]
+        if isinstance(x, dict):
+            _assert_infos_equal(x, y)
+        elif key == "final_obs":
+            for u, v in zip(x, y, strict=True):
+                np.testing.assert_array_equal(u, v)
+        else:
+            np.testing.assert_array_equal(x, y, err_msg=key)
+            assert np.asarray(x).dtype == np.asarray(y).dtype, key
