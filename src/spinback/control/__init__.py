@@ -1,5 +1,11 @@
 """spinback.control."""
 
+from spinback.control.estimate import (
+    FitConfig as FitConfig,
+    FitResult as FitResult,
+    estimate_hit_state as estimate_hit_state,
+    fit_initial_state as fit_initial_state,
+)
 from spinback.control.planner import (
     Plan as Plan,
     ShotResult as ShotResult,
