@@ -9,9 +9,10 @@ from spinback.control import (
     CommandIssue,
     plan_aerodynamic,
     plan_parabolic,
+    plan_stroke,
     shoot,
 )
-from spinback.physics import BallParams, FlightStatus, Table, fly
+from spinback.physics import BallParams, FlightStatus, Table, fly, racket_rebound
 
 ALG_TOL = 1e-9  # vectors meta: closed-form maps
 ODE_TOL = 1e-6  # vectors meta: anything from ODEs
@@ -269,3 +270,131 @@ def test_aerodynamic_infeasible_parabola_still_finite() -> None:
     )
     assert np.all(np.isfinite(plan.v)) and np.isfinite(plan.t_flight).all()
     assert plan.feasible[0] == (plan.issue[0] == CommandIssue.OK)
+
+
+# --------------------------------------------------------------------------------------------
+# plan_stroke: plan + racket, flown with what the racket really sends
+# --------------------------------------------------------------------------------------------
+
+
+def _incoming(rng: np.random.Generator, n: int, spin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ball velocity and spin at the hitting plane (physics.md §3: v_y 2-6 m/s)."""
+    v0 = np.column_stack(
+        [rng.uniform(-1.5, 1.5, n), rng.uniform(2.0, 6.0, n), rng.uniform(-2.0, 1.0, n)]
+    )
+    return v0, rng.uniform(-spin, spin, (n, 3))
+
+
+def _fly_command(hit, v0, w0, cmd, params, dt=0.008):  # type: ignore[no-untyped-def]
+    v1, w1 = racket_rebound(v0, w0, cmd.velocity, cmd.normal, params)
+    return fly(hit, v1, w1, params, dt=dt, stop_on_table=True), v1, w1
+
+
+def test_episode_parabolic_stroke(vectors: dict) -> None:
+    ep = vectors["episode"][0]
+    hit, ref = ep["hit"], ep["parabolic_plan"]
+    cmd = plan_stroke(
+        hit["p"],
+        hit["v"],
+        hit["w"],
+        ep["target"]["p_d"][:2],
+        ep["target"]["z_n"],
+        BallParams(),
+        planner="parabolic",
+    )
+    assert cmd.feasible[0]
+    for got, key in (
+        (cmd.planned_v, "v1"),
+        (cmd.normal, "n"),
+        (cmd.velocity, "V_R"),
+        (cmd.residual_spin, "w1"),
+    ):
+        np.testing.assert_allclose(got[0], ref[key], atol=ALG_TOL, err_msg=key)
+    res, _, _ = _fly_command(hit["p"], hit["v"], hit["w"], cmd, BallParams(), dt=FINE_DT)
+    np.testing.assert_allclose(res.p[0], ref["landing_p"], atol=ODE_TOL)
+    assert res.net_p[0, 2] == pytest.approx(ref["net_z"], abs=ODE_TOL)
+
+
+def test_episode_shooting_stroke(vectors: dict) -> None:
+    """The reference shooting plan flies with the spin its own racket command leaves."""
+    ep = vectors["episode"][0]
+    hit, ref = ep["hit"], ep["shooting_plan"]
+    cmd = plan_stroke(
+        hit["p"],
+        hit["v"],
+        hit["w"],
+        ep["target"]["p_d"][:2],
+        ep["target"]["z_n"],
+        BallParams(),
+        dt=FINE_DT,
+        tol=1e-10,
+    )
+    assert cmd.feasible[0]
+    for got, key in (
+        (cmd.planned_v, "v1"),
+        (cmd.normal, "n"),
+        (cmd.velocity, "V_R"),
+        (cmd.residual_spin, "w1"),
+    ):
+        np.testing.assert_allclose(got[0], ref[key], atol=1e-5, err_msg=key)
+    res, _, _ = _fly_command(hit["p"], hit["v"], hit["w"], cmd, BallParams(), dt=FINE_DT)
+    np.testing.assert_allclose(res.p[0], ref["landing_p"], atol=ODE_TOL)
+    assert res.net_p[0, 2] == pytest.approx(ref["net_z"], abs=ODE_TOL)
+
+
+@pytest.mark.parametrize(
+    ("solver", "spin"), [("minnorm", 100.0), ("quadratic", 100.0), ("minnorm", 300.0)]
+)
+def test_stroke_round_trip_full_physics(solver: str, spin: float) -> None:
+    """Random hits: the racket's outgoing state, flown with drag + Magnus, lands within 1 mm of
+    the target and crosses the net within 1 mm of the requested height."""
+    rng = np.random.default_rng(20)
+    n = 300
+    hit, target, net = _returns(rng, n)
+    v0, w0 = _incoming(rng, n, spin)
+    cmd = plan_stroke(hit, v0, w0, target, net, BallParams(), solver=solver)
+    ok = cmd.issue == CommandIssue.OK
+    assert ok.mean() >= 0.99
+    res, v1, _ = _fly_command(hit, v0, w0, cmd, BallParams())
+    np.testing.assert_allclose(v1, cmd.planned_v, atol=1e-12)
+    assert np.all(res.status[ok] == FlightStatus.LANDED)  # the real net is not hit
+    assert np.max(np.linalg.norm(res.p[ok, :2] - target[ok], axis=1)) < 1e-3
+    assert np.max(np.abs(res.net_p[ok, 2] - net[ok])) < 1e-3
+    assert np.all(np.isfinite(cmd.velocity)) and np.all(np.isfinite(cmd.residual_spin))
+
+
+def test_parabolic_stroke_lands_short_with_full_physics() -> None:
+    """physics.md §3(c): drag makes the drag-free plan land short, every time."""
+    rng = np.random.default_rng(21)
+    hit, target, net = _returns(rng, 300)
+    v0, w0 = _incoming(rng, 300, 100.0)
+    cmd = plan_stroke(hit, v0, w0, target, net, BallParams(), planner="parabolic")
+    assert cmd.feasible.all()
+    v1, w1 = racket_rebound(v0, w0, cmd.velocity, cmd.normal, BallParams())
+    res = fly(hit, v1, w1, BallParams(), stop_on_table=True, table=Table(net_height=1e-9))
+    assert np.all(res.p[:, 1] - target[:, 1] > 0.0)  # short: the return travels toward −y
+    assert np.all(res.net_p[:, 2] < net)  # and passes the net lower than planned
+    # Without drag and Magnus the very same commands are exact.
+    vac = plan_stroke(hit, v0, w0, target, net, VACUUM, planner="parabolic")
+    res, _, _ = _fly_command(hit, v0, w0, vac, VACUUM)
+    np.testing.assert_allclose(res.p[:, :2], target, atol=ALG_TOL)
+
+
+def test_stroke_flags() -> None:
+    hit = np.array([[0.0, 1.57, 0.1], [0.0, 1.57, 0.25]])
+    target = np.array([[0.0, -0.5], [0.0, -0.8]])
+    net = np.array([0.03, 0.3])  # the first is vector P4 (no parabola)
+    v0 = np.array([[0.2, 4.0, -0.5], [0.2, 4.0, -0.5]])
+    w0 = np.array([[-50.0, 20.0, 10.0], [-50.0, 20.0, 10.0]])
+    para = plan_stroke(hit, v0, w0, target, net, BallParams(), planner="parabolic")
+    aero = plan_stroke(hit, v0, w0, target, net, BallParams())
+    assert para.issue[0] == CommandIssue.PLAN_INFEASIBLE
+    assert aero.issue[0] in (CommandIssue.PLAN_INFEASIBLE, CommandIssue.PLAN_NOT_CONVERGED)
+    assert para.issue[1] == aero.issue[1] == CommandIssue.OK
+    slow = plan_stroke(hit, v0, w0, target, net, BallParams(), max_speed=0.5)
+    assert slow.issue[1] == CommandIssue.TOO_FAST and not slow.feasible[1]
+    for cmd in (para, aero, slow):
+        for field in ("velocity", "normal", "alpha", "beta", "planned_v", "residual_spin"):
+            assert np.all(np.isfinite(getattr(cmd, field)))
+    with pytest.raises(ValueError, match="planner"):
+        plan_stroke(hit, v0, w0, target, net, BallParams(), planner="straight")  # type: ignore[arg-type]

@@ -7,6 +7,8 @@ Three tools, all batched over N balls (physics.md §1-§2, world frame of §0):
 * :func:`plan_parabolic`: the paper's drag-free parabola, Eqs. (12)-(13) as corrected.
 * :func:`plan_aerodynamic`: :func:`shoot` on all three components of v₁ under drag and Magnus,
   started from the parabola.
+* :func:`plan_stroke`: plan and solve the racket (:mod:`spinback.control.inverse`), the
+  aerodynamic plan flown with the spin that racket leaves: what policies call.
 
 The landing point is the ball centre's (x, y) at its first descending contact with the plane
 z = r (the target height is z_d = r); the net-pass height is the centre's z where the flight
@@ -16,17 +18,28 @@ crosses y = 0.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from spinback.control.types import CommandIssue
+from spinback.control.inverse import (
+    Method,
+    _batch,
+    _column,
+    _rows,
+    command_for_plan,
+    solve_racket,
+)
+from spinback.control.types import CommandIssue, RacketCommand
 from spinback.physics import BallParams, FlightResult, FlightStatus, PhysicsError, Table, fly
 
-__all__ = ["Plan", "ShotResult", "plan_aerodynamic", "plan_parabolic", "shoot"]
+__all__ = ["Plan", "ShotResult", "plan_aerodynamic", "plan_parabolic", "plan_stroke", "shoot"]
 
 FloatArray = NDArray[np.float64]
+SpinOf = Callable[[NDArray[np.intp], FloatArray], FloatArray]
 
 _FD_STEP = 1e-6  # m: forward-difference step of the Jacobian, in aim coordinates.
 _MAX_STEP = 1.0  # m: the longest Newton step of the aim point taken at once ...
@@ -35,6 +48,7 @@ _MIN_DAMPING = 1e-4  # a ball whose step has been halved below this factor has f
 _T_MAX = 3.0  # s: flights that have not landed by then count as failures.
 _SPEED_LIMIT = 40.0  # m/s: launch velocities beyond this are not tried.
 _RESTART_SHIFTS = (0.4, 0.8)  # m: fallback starts of plan_aerodynamic aim this far beyond.
+_STROKE_TOL = 1e-3  # m: plan_stroke flags strokes whose real flight misses by more.
 
 
 @dataclass(frozen=True)
@@ -87,47 +101,6 @@ class Plan:
 
     def __len__(self) -> int:
         return int(self.v.shape[0])
-
-
-# --------------------------------------------------------------------------------------------
-# Input checks
-# --------------------------------------------------------------------------------------------
-
-
-def _rows(x: ArrayLike, width: int, name: str) -> FloatArray:
-    """(N, width) float array from (N, width) or (width,), finite, or a ValueError naming it."""
-    arr = np.asarray(x, dtype=np.float64)
-    if arr.ndim == 1:
-        arr = arr[None, :]
-    if arr.ndim != 2 or arr.shape[1] != width:
-        raise ValueError(f"{name} must have shape (N, {width}), got {np.shape(x)}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} has a non-finite value")
-    return arr
-
-
-def _column(x: ArrayLike, n: int, name: str) -> FloatArray:
-    """(n,) float array from a scalar or an (n,) array, finite."""
-    arr = np.asarray(x, dtype=np.float64)
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must be a scalar or have shape ({n},), got {np.shape(x)}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} has a non-finite value")
-    return arr
-
-
-def _batch(n: int, **arrays: FloatArray) -> list[FloatArray]:
-    """Broadcast (1, k) rows to n rows; reject other mismatches."""
-    out = []
-    for name, arr in arrays.items():
-        if arr.shape[0] == 1 and n > 1:
-            arr = np.repeat(arr, n, axis=0)
-        if arr.shape[0] != n:
-            raise ValueError(f"{name} has {arr.shape[0]} rows, expected {n}")
-        out.append(arr)
-    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -215,14 +188,14 @@ class _Shooter:
         self,
         p: FloatArray,
         v_y: FloatArray | None,
-        w: FloatArray,
+        spin_of: SpinOf,
         target: FloatArray,
         net_height: FloatArray | None,
         params: BallParams,
         table: Table,
         dt: float,
     ) -> None:
-        self.p, self.v_y, self.w = p, v_y, w
+        self.p, self.v_y, self.spin_of = p, v_y, spin_of
         self.target, self.net_height = target, net_height
         self.params, self.dt = params, dt
         # The net is made transparent (a 1e-9 m net stops nothing above the table plane), so that
@@ -235,7 +208,12 @@ class _Shooter:
         v_y = None if self.v_y is None else self.v_y[rows]
         v, ok, _ = _vacuum_velocity(self.p[rows], aim, v_y, self.params)
         ok &= np.linalg.norm(v, axis=1) <= _SPEED_LIMIT
-        res, ok = self._fly(rows, np.where(ok[:, None], v, 0.0), ok)
+        v = np.where(ok[:, None], v, 0.0)
+        w = np.asarray(self.spin_of(rows, v), dtype=np.float64)
+        if w.shape != v.shape:
+            raise ValueError(f"the spin function returned shape {w.shape}, expected {v.shape}")
+        ok &= np.all(np.isfinite(w), axis=1)
+        res, ok = self._fly(rows, v, np.where(ok[:, None], w, 0.0), ok)
         landed = ok & (res.status == FlightStatus.LANDED)
         landing = np.where(landed[:, None], res.p[:, :2], 0.0)
         crossed = res.net_crossed & landed
@@ -266,7 +244,7 @@ class _Shooter:
         )
 
     def _fly(
-        self, rows: NDArray[np.intp], v: FloatArray, ok: NDArray[np.bool_]
+        self, rows: NDArray[np.intp], v: FloatArray, w: FloatArray, ok: NDArray[np.bool_]
     ) -> tuple[FlightResult, NDArray[np.bool_]]:
         """Fly, treating a ball whose flight diverges (leaves the world box) as invalid."""
         ok = ok.copy()
@@ -275,7 +253,7 @@ class _Shooter:
                 res = fly(
                     self.p[rows],
                     np.where(ok[:, None], v, 0.0),
-                    self.w[rows],
+                    w,
                     self.params,
                     table=self.table,
                     dt=self.dt,
@@ -369,7 +347,7 @@ def _size(residual: FloatArray) -> FloatArray:
 def shoot(
     p: ArrayLike,
     v_init: ArrayLike,
-    w: ArrayLike,
+    w: ArrayLike | SpinOf,
     target: ArrayLike,
     params: BallParams,
     *,
@@ -411,7 +389,10 @@ def shoot(
         v_init: initial guesses, (N, 3) m/s (their v_y is kept when ``net_height`` is None).
             A guess whose drag-free flight never lands is replaced by the drag-free shot at
             the target itself.
-        w: spins in flight, (N, 3) rad/s.
+        w: spins in flight, (N, 3) rad/s, or a function ``w(rows, v)`` giving the spins
+            (len(rows), 3) of balls ``rows`` (indices into this batch) launched at ``v``
+            (len(rows), 3), e.g. the spin a racket leaves when it sends the ball off at v;
+            its dependence on v then enters the Jacobian.
         target: landing points (x, y), (N, 2) m.
         params: ball parameters.
         net_height: (N,) m (or a scalar), centre height at y = 0, or None.
@@ -431,10 +412,19 @@ def shoot(
     """
     p_a = _rows(p, 3, "p")
     v_a = _rows(v_init, 3, "v_init")
-    w_a = _rows(w, 3, "w")
     tgt = _rows(target, 2, "target")
-    n = max(p_a.shape[0], v_a.shape[0], w_a.shape[0], tgt.shape[0])
-    p_a, v_a, w_a, tgt = _batch(n, p=p_a, v_init=v_a, w=w_a, target=tgt)
+    if callable(w):
+        n = max(p_a.shape[0], v_a.shape[0], tgt.shape[0])
+        spin_of = w
+    else:
+        w_a = _rows(w, 3, "w")
+        n = max(p_a.shape[0], v_a.shape[0], w_a.shape[0], tgt.shape[0])
+        (w_a,) = _batch(n, w=w_a)
+
+        def spin_of(rows: NDArray[np.intp], v: FloatArray) -> FloatArray:
+            return w_a[rows]
+
+    p_a, v_a, tgt = _batch(n, p=p_a, v_init=v_a, target=tgt)
     h_a = None if net_height is None else _column(net_height, n, "net_height")
     if not (np.isfinite(tol) and tol > 0):
         raise ValueError(f"tol must be positive, got {tol!r}")
@@ -444,7 +434,7 @@ def shoot(
         raise ValueError(f"max_iter must be a non-negative integer, got {max_iter!r}")
 
     v_y = v_a[:, 1].copy() if h_a is None else None
-    shooter = _Shooter(p_a, v_y, w_a, tgt, h_a, params, table or Table(), float(dt))
+    shooter = _Shooter(p_a, v_y, spin_of, tgt, h_a, params, table or Table(), float(dt))
     aim, aim_ok = _vacuum_aim(p_a, v_a, h_a is not None, params)
     fallback = tgt if h_a is None else np.column_stack([tgt, h_a])
     aim = np.where(aim_ok[:, None], aim, fallback)
@@ -571,7 +561,7 @@ def plan_aerodynamic(
     hit_point: ArrayLike,
     target: ArrayLike,
     net_height: ArrayLike,
-    spin_after: ArrayLike,
+    spin_after: ArrayLike | SpinOf,
     params: BallParams,
     *,
     v_init: ArrayLike | None = None,
@@ -587,15 +577,16 @@ def plan_aerodynamic(
     given; the drag-free parabola of :func:`plan_parabolic`; the parabolas aimed 0.4 and
     0.8 m beyond the target (drag makes the parabola land ~0.4 m short, physics.md §3(c)).
 
-    The spin the racket leaves depends on v₁, so a caller that wants a consistent flight
-    iterates: plan, solve the racket, re-plan with the racket's residual spin, which is what
-    :func:`spinback.control.inverse.plan_stroke` does.
+    The spin the racket leaves depends on v₁. A caller that wants a consistent flight either
+    iterates (plan, solve the racket, re-plan with the racket's residual spin) or, better,
+    passes that dependence as a function: :func:`plan_stroke` does the latter.
 
     Args:
         hit_point: ball centre at the stroke, (N, 3) m.
         target: landing point (x_d, y_d), (N, 2) m (landing height r).
         net_height: (N,) m (or a scalar), centre height at y = 0.
-        spin_after: (N, 3) rad/s, the spin of the return in flight.
+        spin_after: (N, 3) rad/s, the spin of the return in flight, or a function
+            ``spin_after(rows, v1)`` → (len(rows), 3) rad/s of it (see :func:`shoot`).
         params: ball parameters.
         v_init: (N, 3) m/s, initial guesses (e.g. the previous plan), or None.
         table: table geometry.
@@ -613,7 +604,14 @@ def plan_aerodynamic(
     """
     hit, tgt, z_n = _plan_inputs(hit_point, target, net_height)
     n = hit.shape[0]
-    (spin,) = _batch(n, spin_after=_rows(spin_after, 3, "spin_after"))
+    if callable(spin_after):
+        spin_of = spin_after
+    else:
+        (spin,) = _batch(n, spin_after=_rows(spin_after, 3, "spin_after"))
+
+        def spin_of(rows: NDArray[np.intp], v: FloatArray) -> FloatArray:
+            return spin[rows]
+
     ahead = np.sign(tgt[:, 1] - hit[:, 1])
     starts: list[FloatArray] = []
     if v_init is not None:
@@ -634,7 +632,7 @@ def plan_aerodynamic(
         shot = shoot(
             hit[todo],
             start[todo],
-            spin[todo],
+            lambda rows, v, todo=todo: spin_of(todo[rows], v),
             tgt[todo],
             params,
             net_height=z_n[todo],
@@ -659,3 +657,101 @@ def plan_aerodynamic(
         issue=issue.astype(np.int8),
         iterations=iterations,
     )
+
+
+Planner = Literal["aerodynamic", "parabolic"]
+
+
+def plan_stroke(
+    p_hit: ArrayLike,
+    v0: ArrayLike,
+    w0: ArrayLike,
+    target: ArrayLike,
+    net_height: ArrayLike,
+    params: BallParams,
+    *,
+    planner: Planner = "aerodynamic",
+    solver: Method = "minnorm",
+    w1_desired: ArrayLike | None = None,
+    max_speed: float = 10.0,
+    table: Table | None = None,
+    dt: float = 0.008,
+    tol: float = 1e-4,
+) -> RacketCommand:
+    """The racket command that returns each ball to its target (plan, then solve the racket).
+
+    ``"parabolic"``: the paper's drag-free plan and one racket solve. ``"aerodynamic"``: the
+    racket always leaves some spin (its component along Δv is beyond reach), the spin bends
+    the return, and it depends on v₁. So the plan is solved together with it: the shooting
+    of :func:`plan_aerodynamic` flies each trial v₁ with the residual spin the racket solver
+    gives for that v₁ (the racket solve is closed form), and the dependence enters the
+    Jacobian. This is the fixed point "plan, solve, re-plan with the residual spin" solved
+    by Newton instead of by iteration, which contracts slowly for large spins (a factor ~3
+    per round at 300 rad/s). The command's own outgoing state (v₁ and the residual spin of
+    ``racket_rebound``) is then flown once more: a ball that misses the target or the net
+    height by more than max(``tol``, 1 mm) is flagged ``PLAN_NOT_CONVERGED``.
+
+    Args:
+        p_hit: ball centre at the stroke, (N, 3) m.
+        v0: incoming velocity there, (N, 3) m/s.
+        w0: incoming spin (truth or estimate), (N, 3) rad/s.
+        target: landing point (x, y), (N, 2) m.
+        net_height: (N,) m (or a scalar), centre height where the return crosses y = 0.
+        params: ball and racket parameters.
+        planner: ``"aerodynamic"`` or ``"parabolic"``.
+        solver: the racket solver, ``"minnorm"`` or ``"quadratic"``.
+        w1_desired: (N, 3) rad/s, the outgoing spin asked of the racket (default 0).
+        max_speed: m/s, the racket speed limit (flagged ``TOO_FAST`` beyond).
+        table: table geometry.
+        dt: flight step of the plan, s.
+        tol: m, shooting tolerance of the aerodynamic plan.
+
+    Returns:
+        A :class:`~spinback.control.types.RacketCommand`; plan failures are flagged
+        ``PLAN_INFEASIBLE`` or ``PLAN_NOT_CONVERGED`` and take precedence over racket flags.
+
+    Raises:
+        ValueError: bad shapes, non-finite inputs, an unknown planner or solver.
+    """
+    if planner not in ("aerodynamic", "parabolic"):
+        raise ValueError(f"planner must be 'aerodynamic' or 'parabolic', got {planner!r}")
+    hit, tgt, z_n = _plan_inputs(p_hit, target, net_height)
+    n = hit.shape[0]
+    v0_a, w0_a = _batch(n, v0=_rows(v0, 3, "v0"), w0=_rows(w0, 3, "w0"))
+    w1_a = None if w1_desired is None else _batch(n, w1_desired=_rows(w1_desired, 3, "w1"))[0]
+
+    def solve(plan_or_v: Plan | FloatArray, rows: NDArray[np.intp]) -> RacketCommand:
+        kwargs = {
+            "method": solver,
+            "w1_desired": None if w1_a is None else w1_a[rows],
+            "max_speed": max_speed,
+        }
+        if isinstance(plan_or_v, Plan):
+            return command_for_plan(v0_a[rows], w0_a[rows], plan_or_v, params, **kwargs)
+        return solve_racket(v0_a[rows], w0_a[rows], plan_or_v, params, **kwargs)
+
+    everyone = np.arange(n)
+    if planner == "parabolic":
+        return solve(plan_parabolic(hit, tgt, z_n, params), everyone)
+
+    def residual_spin(rows: NDArray[np.intp], v1: FloatArray) -> FloatArray:
+        return solve(v1, rows).residual_spin
+
+    plan = plan_aerodynamic(hit, tgt, z_n, residual_spin, params, table=table, dt=dt, tol=tol)
+    cmd = solve(plan, everyone)
+    # Fly what the racket actually sends: v₁ with the spin it leaves.
+    check = shoot(
+        hit,
+        cmd.planned_v,
+        cmd.residual_spin,
+        tgt,
+        params,
+        net_height=z_n,
+        table=table,
+        dt=dt,
+        tol=max(tol, _STROKE_TOL),
+        max_iter=0,
+    )
+    issue = cmd.issue.copy()
+    issue[~check.converged & (issue == CommandIssue.OK)] = CommandIssue.PLAN_NOT_CONVERGED
+    return dataclasses.replace(cmd, issue=issue, feasible=issue == CommandIssue.OK)
