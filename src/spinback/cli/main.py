@@ -16,8 +16,17 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
+
+@app.callback()
+def _root() -> None:
+    """Return spinning table-tennis balls to a chosen landing point (spinback --help)."""
+
+
 # Command registration: each line imports one thin command module.
 # (keep one line per command; modules live beside this file)
+from spinback.cli import evaluate  # noqa: E402
+
+app.command("evaluate")(evaluate.main)
 
 
 def main() -> None:  # pragma: no cover - console entry point

@@ -1,0 +1,69 @@
+"""Helpers shared by the command modules: parameter files, results tables, JSON output."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from spinback.physics import BallParams
+from spinback.physics._io import atomic_write_text
+
+console = Console(width=None if sys.stdout.isatty() else 160)
+
+
+def load_params(path: Path | None) -> BallParams:
+    """Table 1 parameters, or those of a ``BallParams`` JSON (``spinback calibrate``)."""
+    if path is None:
+        return BallParams()
+    try:
+        return BallParams.load(path)
+    except (OSError, ValueError) as exc:
+        raise typer.BadParameter(str(exc), param_hint="--params") from exc
+
+
+def write_json(path: Path, data: Any) -> None:
+    """Write ``data`` as indented JSON, atomically."""
+    atomic_write_text(path, json.dumps(data, indent=2) + "\n")
+
+
+def _mm(x: float | list[float] | None) -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, list):
+        return " / ".join(f"{1e3 * v:.0f}" for v in x)
+    return f"{1e3 * x:.0f}"
+
+
+def results_table(rows: list[dict[str, Any]], title: str) -> Table:
+    """A rich table of results objects (design.md), one row per policy × group."""
+    table = Table(title=title)
+    for col in (
+        "group",
+        "policy",
+        "η",
+        "landing mean x/y mm",
+        "landing std x/y mm",
+        "net mean/std mm",
+        "spin std x/y/z rad/s",
+        "reward",
+    ):
+        table.add_column(col, justify="right" if col not in ("group", "policy") else "left")
+    for r in rows:
+        spin = r.get("spin_error_std_rad_s")
+        table.add_row(
+            r["group"],
+            r["policy"],
+            f"{100 * r['eta']:.1f} %",
+            _mm(r["landing_error_mean_m"]),
+            _mm(r["landing_error_std_m"]),
+            f"{_mm(r['net_height_error_mean_m'])} / {_mm(r['net_height_error_std_m'])}",
+            "—" if spin is None else " / ".join(f"{v:.0f}" for v in spin),
+            f"{r['mean_reward']:.3f}",
+        )
+    return table

@@ -1,0 +1,50 @@
+"""``spinback evaluate``: one policy on seeded test balls of one group → results JSON."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from spinback.cli._common import console, load_params, results_table, write_json
+from spinback.experiments.evaluate import POLICIES, evaluate_policy, make_policy
+
+
+def main(
+    policy: Annotated[str, typer.Option(help=f"One of: {', '.join(POLICIES)}.")] = "oracle",
+    group: Annotated[str, typer.Option(help="Group W-nx-ny-nz, e.g. 100-1-1-3.")] = "100-0-0-0",
+    episodes: Annotated[int, typer.Option(min=1, help="Number of test balls.")] = 1000,
+    seed: Annotated[int, typer.Option(help="Seed of the test balls.")] = 0,
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="Write the results JSON here.")
+    ] = None,
+    checkpoint: Annotated[
+        Path | None, typer.Option(help="Run folder of a trained drl policy.")
+    ] = None,
+    planner: Annotated[
+        str | None, typer.Option(help="Override the planner: parabolic or aerodynamic.")
+    ] = None,
+    params: Annotated[
+        Path | None, typer.Option(help="BallParams JSON (from spinback calibrate).")
+    ] = None,
+) -> None:
+    """Evaluate a policy and print η, landing and net-height errors, spin errors."""
+    if policy not in POLICIES:
+        raise typer.BadParameter(
+            f"{policy!r} is not one of {', '.join(POLICIES)}", param_hint="--policy"
+        )
+    if planner not in (None, "parabolic", "aerodynamic"):
+        raise typer.BadParameter(
+            f"{planner!r} is not parabolic or aerodynamic", param_hint="--planner"
+        )
+    ball = load_params(params)
+    try:
+        chosen = make_policy(policy, group, ball, planner=planner, checkpoint=checkpoint)  # type: ignore[arg-type]
+        evaluation = evaluate_policy(chosen, group, episodes=episodes, seed=seed, params=ball)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc)) from exc
+    console.print(results_table([evaluation.results], title=f"{policy} on {group}"))
+    if json_out is not None:
+        write_json(json_out, evaluation.results)
+        console.print(f"results written to {json_out}")

@@ -1,0 +1,134 @@
+"""Evaluate a policy on seeded test balls of one group: the library call behind ``evaluate``.
+
+The test balls depend only on the seed and the group, never on the policy, so that every policy
+of a comparison strokes exactly the same balls.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spinback.control.estimate import FitConfig
+from spinback.control.policies import FitPolicy, OraclePolicy, Planner, TraditionalPolicy
+from spinback.control.types import Policy
+from spinback.env.episode import TaskConfig, play, sample_tasks
+from spinback.env.groups import Group, parse_group
+from spinback.experiments.metrics import EpisodeErrors, summarize
+from spinback.physics import BallParams
+
+__all__ = ["POLICIES", "Evaluation", "evaluate_policy", "evaluation_rng", "make_policy"]
+
+#: Policy names the command line accepts.
+POLICIES = ("oracle", "traditional", "fit", "drl")
+
+#: Spawn key of the evaluation stream: test balls never share draws with training.
+_TEST_STREAM = 7
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One policy on one group: the results object and the per-episode errors."""
+
+    results: dict[str, Any]
+    errors: EpisodeErrors
+
+
+def evaluation_rng(seed: int) -> np.random.Generator:
+    """The generator of the test balls for ``seed`` (independent of every training stream)."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_TEST_STREAM,)))
+
+
+def make_policy(
+    name: str,
+    group: Group | str,
+    params: BallParams,
+    *,
+    planner: Planner | None = None,
+    checkpoint: str | Path | None = None,
+) -> Policy:
+    """The named policy, set up for ``group`` (its noise and spin range inform the fit).
+
+    Args:
+        name: one of :data:`POLICIES`.
+        group: the group being evaluated.
+        params: the ball parameters the policy plans with.
+        planner: override the policy's default planner.
+        checkpoint: the run folder of a trained ``drl`` policy.
+
+    Raises:
+        ValueError: an unknown name, or ``drl`` without a checkpoint.
+    """
+    group = parse_group(group)
+    fit = FitConfig.for_group(max(group.spin_range, 1.0), group.noise_mm)
+    if name == "oracle":
+        return OraclePolicy(params, planner=planner or "aerodynamic")
+    if name == "fit":
+        return FitPolicy(params, fit, planner=planner or "aerodynamic")
+    if name == "traditional":
+        return TraditionalPolicy(params, fit, planner=planner or "parabolic")
+    if name == "drl":
+        if checkpoint is None:
+            raise ValueError("policy 'drl' needs a checkpoint (the run folder of spinback train)")
+        from spinback.learning.policy import DrlPolicy  # torch is imported only here
+
+        policy = DrlPolicy.load(Path(checkpoint), params=params)
+        return policy if planner is None else replace(policy, planner=planner)
+    raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(POLICIES)}")
+
+
+def evaluate_policy(
+    policy: Policy,
+    group: Group | str,
+    *,
+    episodes: int = 1000,
+    seed: int = 0,
+    params: BallParams | None = None,
+    task: TaskConfig | None = None,
+    batch: int = 1000,
+) -> Evaluation:
+    """Stroke ``episodes`` seeded test balls of ``group`` with ``policy`` and score them.
+
+    Args:
+        policy: any batched policy.
+        group: the group (spin range and noise).
+        episodes: number of test balls.
+        seed: evaluation seed (same seed, same balls, for every policy).
+        params: the simulated world's ball parameters.
+        task: the episode setting (the group is replaced by ``group``).
+        batch: balls per batched call (bounds memory).
+
+    Returns:
+        An :class:`Evaluation`.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be at least 1, got {episodes!r}")
+    group = parse_group(group)
+    params = params or BallParams()
+    task = replace(task or TaskConfig(), group=group)
+    rng = evaluation_rng(seed)
+    parts = []
+    for start in range(0, episodes, batch):
+        n = min(batch, episodes - start)
+        tasks = sample_tasks(n, task, rng, params)
+        decision = policy.decide(tasks.request())
+        result = play(tasks, decision.command, params)
+        spin_error = None
+        if decision.spin_estimate is not None:
+            spin_error = decision.spin_estimate - tasks.hit.w
+        parts.append(
+            EpisodeErrors(
+                success=result.outcome.success,
+                failure=result.outcome.failure,
+                landing_error=result.landing_error,
+                net_height_error=result.net_height_error,
+                reward=result.reward,
+                spin_error=spin_error,
+            )
+        )
+    errors = EpisodeErrors.concatenate(parts)
+    results = summarize(errors, policy=policy.name, group=group.name, seed=seed)
+    return Evaluation(results=results, errors=errors)
