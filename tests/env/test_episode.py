@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from spinback.control.types import CommandIssue, RacketCommand, StrokeRequest
+from spinback.control.types import RacketCommand, StrokeRequest
 from spinback.env.episode import TaskConfig, play, sample_tasks, tasks_from_serves
 from spinback.env.gym import EnvConfig, action_to_command
 from spinback.env.reward import distance_loss, height_loss
@@ -193,8 +193,8 @@ def test_task_config_validation() -> None:
         TaskConfig(obs_interval=-0.008)
 
 
-def test_timeout_is_long_and_flight_statuses(tasks) -> None:
-    """A return hit straight up into the air for longer than return_t_max is a failure."""
+def test_timeout_before_the_net_is_short(tasks) -> None:
+    """A return still in the air at return_t_max, before the net, is a SHORT failure."""
     sub = tasks.select(np.arange(2))
     short_cfg = dataclasses.replace(sub.config, return_t_max=0.05)
     quick = dataclasses.replace(sub, config=short_cfg)
@@ -203,4 +203,3 @@ def test_timeout_is_long_and_flight_statuses(tasks) -> None:
     hit = res.hit_ok
     assert np.all(res.flight.status[hit] == FlightStatus.TIMEOUT)
     assert np.all(res.outcome.failure[hit] == Failure.SHORT)  # never reached the net in 50 ms
-    assert CommandIssue.OK == 0

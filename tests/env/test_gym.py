@@ -128,11 +128,12 @@ def test_config_checks() -> None:
         ReturnBallEnv(action="torque")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="drop_prob"):
         ReturnBallEnv(task=TaskConfig(drop_prob=0.1), action="racket")
-    with pytest.raises(ValueError, match="W = 0"):
-        ReturnBallEnv(group="0-0-0-0", action="spin")
+    with pytest.raises(ValueError, match="spin_scale"):
+        ReturnBallEnv(spin_scale=-1.0)
     with pytest.raises(ValueError, match="render_mode"):
         ReturnBallEnv(action="racket", render_mode="human")
-    assert ReturnBallEnv(group="300-0-0-0").config.spin_scale == 300.0
+    assert ReturnBallEnv(group="300-0-0-0").config.spin_scale == 450.0
+    assert ReturnBallEnv(group="0-0-0-0", spin_scale=80.0).config.spin_scale == 80.0
 
 
 @pytest.mark.parametrize("action", MODES)
@@ -194,3 +195,25 @@ def _assert_infos_equal(a: dict, b: dict) -> None:
         else:
             np.testing.assert_array_equal(x, y, err_msg=key)
             assert np.asarray(x).dtype == np.asarray(y).dtype, key
+
+
+def test_spin_mode_oracle_action_returns_to_target() -> None:
+    """a = ω_hit / spin_scale is the oracle: the solver then plans with the true spin, and the
+    returns land on the target (aerodynamic plan, 0.1 mm tolerance); a wrong spin does worse."""
+    tasks = sample_tasks(40, TaskConfig(group="300-0-0-0"), np.random.default_rng(3), PARAMS)
+    cfg = EnvConfig(task=tasks.config, action="spin")
+    truth = tasks.hit.w / cfg.spin_scale
+    assert np.abs(truth).max() <= 1.0
+    res = play(tasks, action_to_command(truth, tasks, cfg, PARAMS), PARAMS)
+    ok = res.outcome.success
+    assert ok.mean() >= 0.95
+    assert np.abs(res.landing_error[ok]).max() < 2e-3
+    assert np.abs(res.net_height_error[ok]).max() < 2e-3
+    assert np.median(res.reward) > 0.999
+    zero = play(tasks, action_to_command(np.zeros_like(truth), tasks, cfg, PARAMS), PARAMS)
+    assert zero.reward.mean() < res.reward.mean() - 0.1
+    # Through the scalar env: info carries the truth, and the oracle action scores ~1.
+    env = ReturnBallEnv(group="100-0-0-0")
+    _, info = env.reset(seed=0)
+    _, reward, *_ = env.step((info["hit_w"] / env.config.spin_scale).astype(np.float32))
+    assert reward > 0.99

@@ -14,10 +14,13 @@ Dropped frames (NaN) are not allowed here: a Gymnasium observation must be finit
 **Action** (float32 in [−1, 1]ᵈ), mapped to a racket command by :func:`action_to_command`:
 
 * ``action="spin"`` (3-d, default): the paper's *relative spin*. ŵ = ``spin_scale``·a rad/s
-  (the group's W by default) is handed with the **true** hit position and velocity at the
-  hitting plane, the target and H_set to the inverse stroke solver
+  is handed with the **true** hit position and velocity at the hitting plane, the target and
+  H_set to the inverse stroke solver
   :func:`spinback.control.planner.plan_stroke` (``planner``, ``solver``). The policy's only job is
-  the spin it believes the ball has (or whatever spin makes the solver's stroke land).
+  the spin it believes the ball has (or whatever spin makes the solver's stroke land). The
+  spin that matters is the one at the hitting plane, after the bounce, where the table has
+  added up to ~115 rad/s (topspin about x) to the serve's [−W, W]³: the default
+  ``spin_scale`` = W + 150 rad/s covers it (a = ω_hit/spin_scale is the oracle's action).
 * ``action="racket"`` (5-d): a direct command. V_R = ``max_racket_speed``·a[0:3] m/s
   (10 m/s, Table 2), α = a[3]·π/2, β = a[4]·π/2, normal n = R_y(β)R_x(α)e_z (covers the
   half-sphere n_z ≥ 0). A command faster than ``max_racket_speed`` in norm is infeasible
@@ -43,6 +46,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
+from spinback.control.planner import plan_stroke
 from spinback.control.types import CommandIssue, RacketCommand
 from spinback.env.episode import EpisodeResult, TaskBatch, TaskConfig, play, sample_tasks
 from spinback.env.groups import Group, parse_group
@@ -52,6 +56,7 @@ __all__ = ["EnvConfig", "ReturnBallEnv", "ReturnBallVectorEnv", "action_to_comma
 
 ActionMode = Literal["spin", "racket"]
 
+_SPIN_MARGIN = 150.0  # rad/s: the bounce adds up to ~115 rad/s to the serve's spin (about x).
 _POSITION_LOW = np.array([-3.0, -3.0, -1.0])
 _POSITION_HIGH = np.array([3.0, 3.0, 3.0])
 
@@ -65,9 +70,10 @@ class EnvConfig:
         action: ``"spin"`` (3-d relative spin → inverse solver) or ``"racket"`` (5-d command).
         planner: the solver's return planner in spin mode, ``"aerodynamic"`` or ``"parabolic"``.
         solver: the inverse racket solver in spin mode (``"minnorm"`` or ``"quadratic"``).
-        spin_scale: rad/s per action unit in spin mode; None: the group's spin range W.
-        max_racket_speed: m/s, the robot's racket speed limit (Table 2), and the action scale
-            of V_R in racket mode.
+        spin_scale: rad/s per action unit in spin mode; None: W + 150 rad/s (the group's spin
+            range plus the most the bounce adds; see the module docstring).
+        max_racket_speed: m/s, the robot's racket speed limit (Table 2): the action scale of V_R
+            in racket mode, and the solver's ``max_speed`` in spin mode (faster: ``TOO_FAST``).
     """
 
     task: TaskConfig
@@ -93,11 +99,9 @@ class EnvConfig:
             math.isfinite(self.spin_scale) and self.spin_scale > 0
         ):
             raise ValueError(f"spin_scale must be positive, got {self.spin_scale!r}")
-        if self.action == "spin" and self.spin_scale is None:
+        if self.spin_scale is None:
             w = parse_group(self.task.group).spin_range
-            if w <= 0:
-                raise ValueError(f"group {self.task.group.name!r} has W = 0: give spin_scale")
-            object.__setattr__(self, "spin_scale", w)
+            object.__setattr__(self, "spin_scale", w + _SPIN_MARGIN)
 
     @property
     def action_dim(self) -> int:
@@ -147,8 +151,6 @@ def action_to_command(
         raise ValueError("action has a non-finite value")
     a = np.clip(a, -1.0, 1.0)
     if config.action == "spin":
-        from spinback.control.planner import plan_stroke
-
         hit = tasks.hit
         assert config.spin_scale is not None  # set in EnvConfig.__post_init__
         return plan_stroke(
@@ -158,8 +160,9 @@ def action_to_command(
             tasks.target,
             tasks.net_height,
             params,
-            planner=config.planner,
-            solver=config.solver,
+            planner=config.planner,  # type: ignore[arg-type]
+            solver=config.solver,  # type: ignore[arg-type]
+            max_speed=config.max_racket_speed,
         )
     velocity = config.max_racket_speed * a[:, 0:3]
     alpha = 0.5 * math.pi * a[:, 3]
@@ -242,7 +245,7 @@ class ReturnBallEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
         action: ``"spin"`` or ``"racket"``.
         planner: spin mode's return planner.
         solver: spin mode's inverse racket solver.
-        spin_scale: rad/s per action unit in spin mode (default: the group's W).
+        spin_scale: rad/s per action unit in spin mode (default: W + 150 rad/s).
         max_racket_speed: m/s.
         params: ball parameters (Table 1 by default).
         render_mode: must be None (nothing to render).
