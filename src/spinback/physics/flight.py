@@ -248,7 +248,7 @@ def _rk4(px, py, pz, vx, vy, vz, wx, wy, wz, h, f_half, f_end, kd, km, g):  # ty
 
 
 # Event kinds located inside a step by the scalar pass.
-_EV_NONE, _EV_TABLE, _EV_NET, _EV_PLANE = 0, 1, 2, 3
+_EV_NONE, _EV_TABLE, _EV_PLANE = 0, 1, 3
 
 
 @_jit
@@ -278,6 +278,19 @@ def _with(s, j, value):  # type: ignore[no-untyped-def]
         s[6],
         s[7],
         s[8],
+    )
+
+
+@_jit
+def _hermite(s, e, h, comp, th):  # type: ignore[no-untyped-def]
+    """Coordinate ``comp`` at θ = τ/h on the cubic Hermite interpolant between states s and e."""
+    t2 = th * th
+    t3 = t2 * th
+    return (
+        (2 * t3 - 3 * t2 + 1) * s[comp]
+        + (t3 - 2 * t2 + th) * h * s[comp + 3]
+        + (-2 * t3 + 3 * t2) * e[comp]
+        + (t3 - t2) * h * e[comp + 3]
     )
 
 
@@ -369,19 +382,33 @@ def _event_step(i, s, dt, t0, c, ob, oi):  # type: ignore[no-untyped-def]
         if not _finite_in_world(e):
             _finish(i, s, t, 6, ob, oi)
             return False, s
+        # The net plane changes nothing unless the ball hits the net: a clearing pass is
+        # recorded from the step's Hermite interpolant (accurate to ~1e-10 m) without
+        # splitting the step; only events that change the state split it.
+        tn = -1.0
+        if (s[1] > 0.0 and e[1] <= 0.0) or (s[1] < 0.0 and e[1] >= 0.0):
+            tn = _locate(s, e, h_left, 1, 0.0)
         kind = _EV_NONE
         tau = h_left
         if s[2] > r and e[2] <= r:
             tau = _locate(s, e, h_left, 2, r)
             kind = _EV_TABLE
-        if (s[1] > 0.0 and e[1] <= 0.0) or (s[1] < 0.0 and e[1] >= 0.0):
-            tt = _locate(s, e, h_left, 1, 0.0)
-            if kind == _EV_NONE or tt < tau:
-                kind, tau = _EV_NET, tt
         if y_dir * (s[1] - y_stop) < 0.0 and y_dir * (e[1] - y_stop) >= 0.0:
             tt = _locate(s, e, h_left, 1, y_stop)
             if kind == _EV_NONE or tt < tau:
                 kind, tau = _EV_PLANE, tt
+        if tn >= 0.0 and (kind == _EV_NONE or tn <= tau):
+            th = tn / h_left
+            nx = _hermite(s, e, h_left, 0, th)
+            nz = _hermite(s, e, h_left, 2, th)
+            if oi[i, 2] == 0:
+                oi[i, 2] = 1
+                ob[i, 20] = t + tn
+                ob[i, 21], ob[i, 22], ob[i, 23] = nx, 0.0, nz
+            if abs(nx) <= net_span and nz < net_top + r:
+                s = _with(_substep(s, tn, kd, km, g, lam), 1, 0.0)
+                _finish(i, s, t + tn, 3, ob, oi)
+                return False, s
         if kind == _EV_NONE:
             if e[2] < floor_z + r:
                 _finish(i, e, t + h_left, 4, ob, oi)
@@ -390,6 +417,7 @@ def _event_step(i, s, dt, t0, c, ob, oi):  # type: ignore[no-untyped-def]
         s = _substep(s, tau, kd, km, g, lam)
         t += tau
         h_left -= tau
+        # A crossing recorded above lies before τ: the new segment starts past the net plane.
         if kind == _EV_TABLE:
             s = _with(s, 2, r)
             if stop_on_table > 0.5:
@@ -404,16 +432,6 @@ def _event_step(i, s, dt, t0, c, ob, oi):  # type: ignore[no-untyped-def]
                         ob[i, 17 + j] = s[6 + j]
                 oi[i, 1] += 1
                 s = _bounce(s, r, e_n, mu)
-        elif kind == _EV_NET:
-            s = _with(s, 1, 0.0)
-            if oi[i, 2] == 0:
-                oi[i, 2] = 1
-                ob[i, 20] = t
-                for j in range(3):
-                    ob[i, 21 + j] = s[j]
-            if abs(s[0]) <= net_span and s[2] < net_top + r:
-                _finish(i, s, t, 3, ob, oi)
-                return False, s
         else:
             s = _with(s, 1, y_stop)
             _finish(i, s, t, 1, ob, oi)
