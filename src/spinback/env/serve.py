@@ -16,7 +16,10 @@ what fixes a serve's shape instead: the launch point (physics.md §4 box), v_y �
 bounce point x ∈ [−0.6, 0.6], y ∈ [0.35, 1.15] m and the spin, uniform in [−W, W]³; it then
 solves (v_x, v_z) so that the ball lands on that bounce point
 (:func:`spinback.control.planner.shoot` on the plane z = r, v_y fixed), flies the whole
-serve and redraws the invalid ones until all N are valid (~87 % pass on the first try).
+serve and redraws the invalid ones until all N are valid. Measured first-try acceptance
+(20 000 candidates, Table 1 ball): 70 % for W = 100 rad/s, 56 % for W = 300 rad/s; the rest
+mostly hit the net (14 %, 24 %) or reach the hitting plane out of reach (13 %, 12 %).
+Without the reach condition the W = 100 rate is 84 %, close to physics.md §3(e)'s 87 %.
 """
 
 from __future__ import annotations
