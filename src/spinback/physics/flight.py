@@ -53,6 +53,7 @@ class PhysicsError(RuntimeError):
 class FlightStatus(IntEnum):
     """Why a ball's flight ended."""
 
+    NOT_FLOWN = 0  #: never flown (e.g. a stroke that missed the ball; fly itself never returns it)
     PLANE = 1  #: crossed the stop plane y = y_stop in the requested direction
     LANDED = 2  #: first table-plane contact (z = r descending), when ``stop_on_table``
     NET = 3  #: hit the net (centre below net top + r at y = 0, between the posts)
