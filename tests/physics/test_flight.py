@@ -197,3 +197,15 @@ def test_bad_input_and_divergence() -> None:
     with pytest.raises(PhysicsError, match="ball 1") as info:
         fly(p, v, np.zeros((2, 3)), PARAMS)
     assert info.value.index == 1
+
+
+def test_spin_decay_matches_the_reference_path() -> None:
+    params = BallParams(spin_decay=2.0)
+    p, v, w = random_serves(8, seed=7)
+    res = fly(p, v, w, params, n_record=12)
+    for k in (3, 11):
+        pk, _ = integrate(p, v, w, k * 0.008, params, dt=0.008)
+        np.testing.assert_allclose(res.positions[:, k], pk, atol=1e-12)
+    # Compared with constant spin, decaying spin curves the flight less.
+    const = fly(p, v, w, PARAMS, n_record=12)
+    assert not np.allclose(res.positions[:, 11], const.positions[:, 11], atol=1e-6)

@@ -283,55 +283,48 @@ def _with(s, j, value):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _hermite(s, e, h, comp, th):  # type: ignore[no-untyped-def]
-    """Coordinate ``comp`` at θ = τ/h on the cubic Hermite interpolant between states s and e."""
+def _hermite(x0, v0, x1, v1, h, th):  # type: ignore[no-untyped-def]
+    """A coordinate at θ = τ/h on the cubic Hermite interpolant of one step (x, v at both ends)."""
     t2 = th * th
     t3 = t2 * th
     return (
-        (2 * t3 - 3 * t2 + 1) * s[comp]
-        + (t3 - 2 * t2 + th) * h * s[comp + 3]
-        + (-2 * t3 + 3 * t2) * e[comp]
-        + (t3 - t2) * h * e[comp + 3]
+        (2 * t3 - 3 * t2 + 1) * x0
+        + (t3 - 2 * t2 + th) * h * v0
+        + (-2 * t3 + 3 * t2) * x1
+        + (t3 - t2) * h * v1
     )
 
 
 @_jit
-def _locate(s, e, h, comp, target):  # type: ignore[no-untyped-def]
-    """Time τ ∈ [0, h] at which coordinate ``comp`` crosses ``target`` between states s and e.
+def _locate(x0, v0, x1, v1, h, target):  # type: ignore[no-untyped-def]
+    """Time τ ∈ [0, h] at which a coordinate crosses ``target`` within one step.
 
-    The crossing is found on the cubic Hermite interpolant of the step (positions and
-    velocities at both ends), whose error is ~h⁴/384·|p⁗| ≈ 1e-10 m at h = 8 ms, far below the
-    RK4 step's own error; the caller then reaches τ with one exact RK4 sub-step. Safeguarded
-    Newton in the bracket [0, 1] of θ = τ/h, 2-4 iterations, no flight evaluations.
+    The coordinate goes from x0 (velocity v0) to x1 (velocity v1) over the step h. The crossing
+    is found on the step's cubic Hermite interpolant, whose error is ~h⁴/384·|p⁗| ≈ 1e-10 m at
+    h = 8 ms, far below the RK4 step's own error; the caller then reaches τ with one exact RK4
+    sub-step. Safeguarded Newton in the bracket [0, 1] of θ = τ/h, 2-4 iterations, no flight
+    evaluations.
     """
-    x0 = s[comp] - target
-    x1 = e[comp] - target
-    m0 = h * s[comp + 3]
-    m1 = h * e[comp + 3]
+    a0 = x0 - target
+    a1 = x1 - target
+    m0 = h * v0
+    m1 = h * v1
     lo, hi = 0.0, 1.0
-    g_lo = x0
-    th = x0 / (x0 - x1) if x0 != x1 else 0.5
+    g_lo = a0
+    th = a0 / (a0 - a1) if a0 != a1 else 0.5
     for _ in range(30):
         t2 = th * th
         t3 = t2 * th
-        val = (
-            (2 * t3 - 3 * t2 + 1) * x0
-            + (t3 - 2 * t2 + th) * m0
-            + (-2 * t3 + 3 * t2) * x1
-            + (t3 - t2) * m1
-        )
-        if val == 0.0:
+        val = (2 * t3 - 3 * t2 + 1) * a0 + (t3 - 2 * t2 + th) * m0 + (-2 * t3 + 3 * t2) * a1
+        val += (t3 - t2) * m1
+        if abs(val) < 1e-13:  # m: far below the interpolant's own ~1e-10 m error
             break
         if (val > 0.0) == (g_lo > 0.0):
             lo, g_lo = th, val
         else:
             hi = th
-        der = (
-            (6 * t2 - 6 * th) * x0
-            + (3 * t2 - 4 * th + 1) * m0
-            + (-6 * t2 + 6 * th) * x1
-            + (3 * t2 - 2 * th) * m1
-        )
+        der = (6 * t2 - 6 * th) * a0 + (3 * t2 - 4 * th + 1) * m0 + (-6 * t2 + 6 * th) * a1
+        der += (3 * t2 - 2 * th) * m1
         nxt = th - val / der if der != 0.0 else 0.5 * (lo + hi)
         if not (lo < nxt < hi):
             nxt = 0.5 * (lo + hi)
@@ -360,10 +353,9 @@ def _bounce(s, r, e_n, mu):  # type: ignore[no-untyped-def]
 
 @_jit
 def _finite_in_world(s):  # type: ignore[no-untyped-def]
-    for j in range(9):
-        if not math.isfinite(s[j]):
-            return False
-    return abs(s[0]) < _WORLD and abs(s[1]) < _WORLD and abs(s[2]) < _WORLD
+    """The 9-tuple state is finite and its position inside the world box."""
+    total = s[3] + s[4] + s[5] + s[6] + s[7] + s[8]  # NaN or inf propagate into the sum
+    return math.isfinite(total) and abs(s[0]) < _WORLD and abs(s[1]) < _WORLD and abs(s[2]) < _WORLD
 
 
 @_jit
@@ -388,20 +380,20 @@ def _event_step(i, s, dt, t0, c, ob, oi):  # type: ignore[no-untyped-def]
         # splitting the step; only events that change the state split it.
         tn = -1.0
         if (s[1] > 0.0 and e[1] <= 0.0) or (s[1] < 0.0 and e[1] >= 0.0):
-            tn = _locate(s, e, h_left, 1, 0.0)
+            tn = _locate(s[1], s[4], e[1], e[4], h_left, 0.0)
         kind = _EV_NONE
         tau = h_left
         if s[2] > r and e[2] <= r:
-            tau = _locate(s, e, h_left, 2, r)
+            tau = _locate(s[2], s[5], e[2], e[5], h_left, r)
             kind = _EV_TABLE
         if y_dir * (s[1] - y_stop) < 0.0 and y_dir * (e[1] - y_stop) >= 0.0:
-            tt = _locate(s, e, h_left, 1, y_stop)
+            tt = _locate(s[1], s[4], e[1], e[4], h_left, y_stop)
             if kind == _EV_NONE or tt < tau:
                 kind, tau = _EV_PLANE, tt
         if tn >= 0.0 and (kind == _EV_NONE or tn <= tau):
             th = tn / h_left
-            nx = _hermite(s, e, h_left, 0, th)
-            nz = _hermite(s, e, h_left, 2, th)
+            nx = _hermite(s[0], s[3], e[0], e[3], h_left, th)
+            nz = _hermite(s[2], s[5], e[2], e[5], h_left, th)
             if oi[i, 2] == 0:
                 oi[i, 2] = 1
                 ob[i, 20] = t + tn
@@ -483,7 +475,7 @@ def _fly_block(lo, hi, state, c, dt, n_steps, n_record, ob, oi, rec):  # type: i
     for step in range(n_steps):
         if n_alive == 0:
             break
-        if 2 * n_alive <= n and n > 64:
+        if 8 * n_alive <= 7 * n and n > 64:
             # Compact: move the balls still flying to the front, so that the SIMD pass no
             # longer spends its time on stopped balls (flights end at very different times).
             j = 0
@@ -522,14 +514,8 @@ def _fly_block(lo, hi, state, c, dt, n_steps, n_record, ob, oi, rec):  # type: i
             cross_net = ((py[k] > 0.0) & (b <= 0.0)) | ((py[k] < 0.0) & (b >= 0.0))
             cross_stop = (y_dir * (py[k] - y_stop) < 0.0) & (y_dir * (b - y_stop) >= 0.0)
             low = cc < floor_z + r
-            good = (
-                (abs(a) < _WORLD)
-                & (abs(b) < _WORLD)
-                & (abs(cc) < _WORLD)
-                & (abs(d) < 1e6)
-                & (abs(e) < 1e6)
-                & (abs(f) < 1e6)
-            )
+            # NaN fails the comparison; an infinite velocity shows in p one step later.
+            good = a * a + b * b + cc * cc < _WORLD * _WORLD
             live = alive[k] > 0
             fl = live & (hit_table | cross_net | cross_stop | low | (not good))
             move = live & (not fl)
@@ -541,9 +527,13 @@ def _fly_block(lo, hi, state, c, dt, n_steps, n_record, ob, oi, rec):  # type: i
             vx[k] = d if move else vx[k]
             vy[k] = e if move else vy[k]
             vz[k] = f if move else vz[k]
-            wx[k] = wx[k] * f_end if move else wx[k]
-            wy[k] = wy[k] * f_end if move else wy[k]
-            wz[k] = wz[k] * f_end if move else wz[k]
+        if lam > 0.0:
+            # Spin decay in flight (absent in the paper's model: kept out of the loop above).
+            for k in range(n):
+                move = (alive[k] > 0) & (flag[k] == 0)
+                wx[k] = wx[k] * f_end if move else wx[k]
+                wy[k] = wy[k] * f_end if move else wy[k]
+                wz[k] = wz[k] * f_end if move else wz[k]
         if n_flag > 0:
             # Scalar pass over the few balls with an event in this step.
             for k in range(n):
