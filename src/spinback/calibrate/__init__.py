@@ -1,1 +1,60 @@
-"""spinback.calibrate."""
+"""Calibration of the physics to recorded flights, and prediction of real balls.
+
+Imports spinback.physics and spinback.data (beside spinback.control). Nothing here writes files.
+"""
+
+from spinback.calibrate.fit import (
+    GLOBALS,
+    Calibration,
+    CalibrationConfig,
+    calibrate,
+    calibration_window,
+    params_from_gains,
+)
+from spinback.calibrate.fit_state import StateFit, fit_flight_state
+from spinback.calibrate.model import RECORDED_TABLE, simulate_at
+from spinback.calibrate.predict import (
+    HIT_PLANE,
+    FlightPrediction,
+    constant_velocity_xy,
+    predict_flight,
+    spin_prior,
+)
+from spinback.calibrate.validate import (
+    METHODS,
+    ErrorStats,
+    ValidationReport,
+    bounce_errors,
+    coefficients_markdown,
+    errors_markdown,
+    load_datasets,
+    split_alternating,
+    validate,
+)
+
+__all__ = [
+    "GLOBALS",
+    "HIT_PLANE",
+    "METHODS",
+    "RECORDED_TABLE",
+    "Calibration",
+    "CalibrationConfig",
+    "ErrorStats",
+    "FlightPrediction",
+    "StateFit",
+    "ValidationReport",
+    "bounce_errors",
+    "calibrate",
+    "calibration_window",
+    "coefficients_markdown",
+    "constant_velocity_xy",
+    "errors_markdown",
+    "fit_flight_state",
+    "load_datasets",
+    "params_from_gains",
+    "predict_flight",
+    "simulate_at",
+    "spin_prior",
+    "split_alternating",
+    "validate",
+]

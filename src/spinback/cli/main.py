@@ -27,6 +27,15 @@ def _root() -> None:
 from spinback.cli import evaluate  # noqa: E402
 
 app.command("evaluate")(evaluate.main)
+from spinback.cli import calibrate  # noqa: E402
+
+app.command("calibrate")(calibrate.main)
+from spinback.cli import predict  # noqa: E402
+
+app.command("predict")(predict.main)
+from spinback.cli import validate  # noqa: E402
+
+app.command("validate")(validate.main)
 
 
 def main() -> None:  # pragma: no cover - console entry point

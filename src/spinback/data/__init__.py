@@ -1,1 +1,59 @@
-"""spinback.data."""
+"""Recorded ball data: one trajectory format, readers of the real data sets, lab frames mapped
+into the world frame of physics.md §0, cleaning and segmenting at bounces.
+
+Imports spinback.physics only (beside spinback.control). Nothing here writes files.
+"""
+
+from spinback.data.frames import (
+    BALL_RADIUS,
+    contact_heights,
+    deepmind_frame,
+    mpi_ballgun_frame,
+    mpi_launcher_frame,
+)
+from spinback.data.readers import (
+    FIXTURES,
+    fixture_path,
+    load_trajectories,
+    read_csv,
+    read_deepmind_states,
+    read_mpi_ballgun_zip,
+    read_mpi_hdf5,
+    trajectory_csv,
+)
+from spinback.data.segment import (
+    Bounce,
+    dropout_mask,
+    find_bounces,
+    frame_steps,
+    jump_index,
+    split_at_bounces,
+)
+from spinback.data.trajectory import WORLD, BallStates, DataError, FrameTransform, Trajectory
+
+__all__ = [
+    "BALL_RADIUS",
+    "FIXTURES",
+    "WORLD",
+    "BallStates",
+    "Bounce",
+    "DataError",
+    "FrameTransform",
+    "Trajectory",
+    "contact_heights",
+    "deepmind_frame",
+    "dropout_mask",
+    "find_bounces",
+    "fixture_path",
+    "frame_steps",
+    "jump_index",
+    "load_trajectories",
+    "mpi_ballgun_frame",
+    "mpi_launcher_frame",
+    "read_csv",
+    "read_deepmind_states",
+    "read_mpi_ballgun_zip",
+    "read_mpi_hdf5",
+    "split_at_bounces",
+    "trajectory_csv",
+]

@@ -1,0 +1,70 @@
+"""The flight model at recorded timestamps: :func:`spinback.physics.fly` on a fine grid,
+interpolated to each sample time.
+
+Recordings are sampled irregularly (dropped frames), so the model is flown on a fine fixed
+grid (RK4, 1 ms by default; table contacts located inside a step by ``fly``) and its positions
+are interpolated linearly to the sample times. The interpolation error is ≤ |a|·dt²/8 ≈ 1.3 µm
+at 1 ms away from a bounce, and ≤ |Δv|·dt/4 ≈ 1 mm for the one sample next to a bounce.
+
+Recorded flights are fitted with :data:`RECORDED_TABLE`: a table plane without a net and with a
+footprint larger than any lab, so that the model bounces where the recording bounced and an
+uncertain horizontal placement of the lab frame (spinback.data.frames) cannot move a bounce off
+the table or into a net.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from spinback.physics import BallParams, Table, fly
+
+__all__ = ["RECORDED_TABLE", "simulate_at"]
+
+FloatArray = NDArray[np.float64]
+
+#: A net-free table plane of 30 m × 30 m (only its surface z = 0 matters).
+RECORDED_TABLE = Table(length=30.0, width=30.0, net_height=1e-6, net_overhang=0.0)
+
+
+def simulate_at(
+    p0: ArrayLike,
+    v0: ArrayLike,
+    w: ArrayLike,
+    times: ArrayLike,
+    params: BallParams,
+    *,
+    dt: float = 0.001,
+    table: Table = RECORDED_TABLE,
+) -> FloatArray:
+    """Model positions of M balls at given times after their start states.
+
+    Args:
+        p0: (M, 3) m, start positions.
+        v0: (M, 3) m/s, start velocities.
+        w: (M, 3) rad/s, spins.
+        times: (M, K) s ≥ 0, sample times relative to each ball's start (pad rows freely).
+        params: ball parameters.
+        dt: integration grid, s.
+        table: the table model (default: :data:`RECORDED_TABLE`).
+
+    Returns:
+        (M, K, 3) m. After a flight ends (floor) positions stay at its final point.
+    """
+    times = np.asarray(times, dtype=np.float64)
+    p0 = np.atleast_2d(np.asarray(p0, dtype=np.float64))
+    if times.ndim != 2 or times.shape[0] != p0.shape[0]:
+        raise ValueError(f"times must be (M, K) with M = {p0.shape[0]}, got {times.shape}")
+    if times.size and (not np.all(np.isfinite(times)) or times.min() < 0):
+        raise ValueError("times must be finite and non-negative")
+    t_end = float(times.max()) if times.size else 0.0
+    n_steps = max(1, math.ceil(t_end / dt - 1e-9) + 1)
+    res = fly(p0, v0, w, params, table=table, dt=dt, t_max=n_steps * dt, n_record=n_steps + 1)
+    rec = res.positions  # (M, n_steps + 1, 3) at k·dt
+    u = times / dt
+    k = np.clip(np.floor(u).astype(np.int64), 0, n_steps - 1)
+    f = (u - k)[..., None]
+    rows = np.arange(rec.shape[0])[:, None]
+    return rec[rows, k] * (1.0 - f) + rec[rows, k + 1] * f

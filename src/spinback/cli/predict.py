@@ -1,0 +1,79 @@
+"""``spinback predict``: first bounce, hitting-plane state and spin of a recorded ball."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from spinback.calibrate import HIT_PLANE, predict_flight
+from spinback.cli._common import console, load_params, write_json
+from spinback.data import DataError, read_csv
+
+
+def _label_prior(path: Path | None, label: str | None) -> tuple[list[float] | None, list[float]]:
+    """Spin prior (mean, σ) of a class from a ``spinback calibrate`` JSON, if it holds one."""
+    if path is None or label is None:
+        return None, []
+    fit = json.loads(path.read_text()).get("fit", {})
+    stats = fit.get("spin_by_label", {}).get(label)
+    if stats is None:
+        known = ", ".join(sorted(fit.get("spin_by_label", {}))) or "none"
+        raise typer.BadParameter(
+            f"{path} has no spin prior for {label!r} (has: {known})", param_hint="--label"
+        )
+    return stats["mean"], stats["std"]
+
+
+def main(
+    trajectory: Annotated[Path, typer.Option(help="Trajectory CSV (t,x,y,z; world frame).")],
+    json_out: Annotated[Path, typer.Option("--json", help="Write the prediction JSON here.")],
+    points: Annotated[int, typer.Option(min=3, help="Samples to fit, from the first.")] = 20,
+    params: Annotated[
+        Path | None, typer.Option(help="BallParams JSON (from spinback calibrate).")
+    ] = None,
+    label: Annotated[
+        str | None,
+        typer.Option(help="Class whose spin prior (in --params) to use, e.g. topspin."),
+    ] = None,
+    spin_sigma: Annotated[
+        float, typer.Option(help="σ of the zero-mean spin prior per component, rad/s.")
+    ] = 100.0,
+    no_spin: Annotated[bool, typer.Option(help="Assume no spin (ω = 0).")] = False,
+    noise_mm: Annotated[float, typer.Option(help="σ of one position sample, mm.")] = 2.0,
+    hit_plane: Annotated[float, typer.Option(help="y of the hitting plane, m.")] = HIT_PLANE,
+) -> None:
+    """Fit the first samples with the physics; predict the bounce and the hit state."""
+    ball = load_params(params)
+    mean, sigma = _label_prior(params, label)
+    try:
+        traj = read_csv(trajectory)
+        pred = predict_flight(
+            traj,
+            ball,
+            points=points,
+            spin_mean=mean,
+            spin_sigma=sigma or spin_sigma,
+            fit_spin=not no_spin,
+            noise=noise_mm / 1000.0,
+            hit_plane=hit_plane,
+        )
+    except (DataError, ValueError, OSError) as exc:
+        raise typer.BadParameter(str(exc)) from exc
+    result = pred.to_json()
+    if pred.bounce_t is not None and pred.bounce_xy is not None:
+        x, y = pred.bounce_xy
+        console.print(f"bounce at t = {pred.bounce_t:.4f} s, (x, y) = ({x:.4f}, {y:.4f}) m")
+    else:
+        console.print("no bounce predicted")
+    if pred.hit_t is None or pred.hit_p is None or pred.hit_v is None:
+        console.print("the ball does not reach the hitting plane")
+    else:
+        p, v = (", ".join(f"{c:.3f}" for c in a) for a in (pred.hit_p, pred.hit_v))
+        console.print(f"hitting plane at t = {pred.hit_t:.4f} s: p = ({p}) m, v = ({v}) m/s")
+    w = ", ".join(f"{c:.1f}" for c in pred.fit.w)
+    console.print(f"spin ({w}) rad/s from {pred.points_used} points")
+    write_json(json_out, result)
+    console.print(f"prediction written to {json_out}")

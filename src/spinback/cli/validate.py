@@ -1,0 +1,68 @@
+"""``spinback validate``: bounce-point prediction error on real flights, per data set and class."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from spinback.calibrate import (
+    METHODS,
+    CalibrationConfig,
+    coefficients_markdown,
+    errors_markdown,
+    load_datasets,
+    validate,
+)
+from spinback.cli._common import console, load_params, write_json
+from spinback.data import DataError
+from spinback.physics._io import atomic_write_text
+
+
+def main(
+    data: Annotated[
+        list[Path] | None,
+        typer.Option(help="Data files/folders (grouped by folder); default: shipped copies."),
+    ] = None,
+    points: Annotated[int, typer.Option(min=3, help="Samples per prediction.")] = 20,
+    params: Annotated[
+        Path | None, typer.Option(help="Baseline coefficients (default Table 1).")
+    ] = None,
+    json_out: Annotated[Path | None, typer.Option("--json", help="Write the report JSON.")] = None,
+    markdown: Annotated[
+        Path | None, typer.Option(help="Write the coefficient and error tables (markdown).")
+    ] = None,
+) -> None:
+    """Calibrate on half of each data set and predict the other half's bounces."""
+    base = load_params(params)
+    try:
+        report = validate(load_datasets(data), points=points, config=CalibrationConfig(), base=base)
+    except (DataError, ValueError, FileNotFoundError) as exc:
+        raise typer.BadParameter(str(exc)) from exc
+    table = Table(title=f"bounce error from the first {points} points, mm (median / p95)")
+    for col in ("data set", "class", "n", *METHODS):
+        table.add_column(col)
+    keyed = {(r.dataset, r.label, r.method): r for r in report.rows}
+    for ds, lab in dict.fromkeys((r.dataset, r.label) for r in report.rows):
+        cells = []
+        for m in METHODS:
+            r = keyed[(ds, lab, m)]
+            cells.append(
+                "—"
+                if r.median_mm is None or r.p95_mm is None
+                else f"{r.median_mm:.0f} / {r.p95_mm:.0f}"
+            )
+        table.add_row(ds, lab, str(keyed[(ds, lab, METHODS[0])].n), *cells)
+    console.print(table)
+    console.print(coefficients_markdown(report, base))
+    console.print(f"split: {report.split}; skipped (no recorded bounce): {report.skipped}")
+    if json_out is not None:
+        write_json(json_out, report.to_dict())
+        console.print(f"report written to {json_out}")
+    if markdown is not None:
+        atomic_write_text(
+            markdown, coefficients_markdown(report, base) + "\n" + errors_markdown(report)
+        )
+        console.print(f"tables written to {markdown}")

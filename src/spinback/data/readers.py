@@ -1,0 +1,472 @@
+"""Readers of recorded ball data into :class:`~spinback.data.trajectory.Trajectory` (world frame).
+
+Formats:
+
+* CSV with a header ``t,x,y,z`` (s, m; world frame, design.md), optional ``vx,vy,vz``;
+  a row whose x, y, z are all empty is a dropout and is skipped.
+* MPI HDF5 launcher files (intelligent-soft-robots/ball_prediction): groups
+  ``originals/<i>`` with ``time_stamps`` (T,), ``positions`` (T, 3), ``velocities`` (T, 3).
+* MPI ball-gun JSON zip (intelligent-soft-robots/pam_configuration): members
+  ``<group>/<timestamp>.json`` holding ``{"ob": [[x, y, z, vx, vy, vz], ...]}`` sampled every
+  10 ms with no timestamps.
+* DeepMind ball states (google-deepmind/competitive_robot_table_tennis): a JSON list of
+  ``{"id", "pos_x", ..., "w_vel_z"}`` records, one state per shot → :class:`BallStates`.
+
+Malformed files raise :class:`~spinback.data.trajectory.DataError` naming the file and the row
+(CSV: the line number; HDF5: group and row; zip: member and row; DeepMind: record index).
+Tracker dropouts (:func:`~spinback.data.segment.dropout_mask`) are dropped, not errors.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import zipfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from spinback.data.frames import deepmind_frame, mpi_ballgun_frame, mpi_launcher_frame
+from spinback.data.segment import dropout_mask, frame_steps, jump_index
+from spinback.data.trajectory import BallStates, DataError, FrameTransform, Trajectory
+
+__all__ = [
+    "FIXTURES",
+    "fixture_path",
+    "load_trajectories",
+    "read_csv",
+    "read_deepmind_states",
+    "read_mpi_ballgun_zip",
+    "read_mpi_hdf5",
+    "trajectory_csv",
+]
+
+#: Copies of the real data sets shipped with spinback (licences and provenance beside them).
+FIXTURES = Path(__file__).parent / "fixtures"
+
+_LAUNCHER_LABELS = {
+    "mn5008_backspin": "backspin",
+    "mn5008_no_spin": "no_spin",
+    "mn5008_topspin": "topspin",
+    "no_spin_robot_simple": "no_spin_robot",
+}
+
+
+def fixture_path(*parts: str) -> Path:
+    """Path of a shipped data file, e.g. ``fixture_path("mpi_ball_prediction",
+    "mn5008_topspin.hdf5")``; raises FileNotFoundError naming it if absent."""
+    path = FIXTURES.joinpath(*parts)
+    if not path.exists():
+        raise FileNotFoundError(f"no shipped data file {path}")
+    return path
+
+
+def _check_rows(where: str, t: np.ndarray, p: np.ndarray, v: np.ndarray | None) -> None:
+    """Raise DataError for bad shapes, non-finite values, or time that does not increase."""
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise DataError(f"{where}: positions must be (T, 3), got shape {p.shape}")
+    if t.shape != (p.shape[0],):
+        raise DataError(f"{where}: {t.shape[0]} timestamps for {p.shape[0]} positions")
+    if v is not None and v.shape != p.shape:
+        raise DataError(f"{where}: velocities shape {v.shape} != positions shape {p.shape}")
+    for name, arr in (("time", t), ("position", p), ("velocity", v)):
+        if arr is None:
+            continue
+        finite = np.isfinite(arr) if arr.ndim == 1 else np.all(np.isfinite(arr), axis=1)
+        if not finite.all():
+            raise DataError(f"{where} row {int(np.flatnonzero(~finite)[0])}: non-finite {name}")
+    back = np.flatnonzero(np.diff(t) <= 0)
+    if back.size:
+        i = int(back[0]) + 1
+        before, after = float(t[i - 1]), float(t[i])
+        raise DataError(f"{where} row {i}: time is not increasing (t = {before!r} then {after!r})")
+
+
+def _build(
+    where: str,
+    t: np.ndarray,
+    p: np.ndarray,
+    v: np.ndarray | None,
+    *,
+    label: str | None,
+    frame: FrameTransform,
+) -> Trajectory:
+    """Checked raw arrays → a lab-frame Trajectory without dropout rows."""
+    _check_rows(where, t, p, v)
+    keep = ~dropout_mask(p, v)
+    if not keep.any():
+        raise DataError(f"{where}: no valid sample (every row is a dropout)")
+    return Trajectory(
+        t=t[keep],
+        positions=p[keep],
+        velocities=None if v is None else v[keep],
+        source=where,
+        frame=frame,
+        label=label,
+    )
+
+
+def _to_world(trajs: list[Trajectory], frame: FrameTransform) -> list[Trajectory]:
+    return [
+        tr.replace(
+            positions=frame.positions(tr.positions),
+            velocities=None if tr.velocities is None else frame.vectors(tr.velocities),
+            frame=frame,
+        )
+        for tr in trajs
+    ]
+
+
+# --------------------------------------------------------------------------------------------
+# CSV (world frame)
+# --------------------------------------------------------------------------------------------
+
+
+def read_csv(path: str | Path, *, label: str | None = None) -> Trajectory:
+    """Read a trajectory CSV (header ``t,x,y,z`` [,``vx,vy,vz``]; s, m, m/s; world frame).
+
+    Args:
+        path: the file.
+        label: optional class label.
+
+    Returns:
+        The trajectory (dropout rows, with x, y and z all empty, skipped).
+
+    Raises:
+        DataError: missing columns, a row that does not parse, a non-finite value, time that
+            does not increase; the message names the file and the line.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError as exc:
+        raise DataError(f"{path}: not a text file ({exc})") from exc
+    reader = csv.reader(io.StringIO(text))
+    header = next(reader, None)
+    if header is None:
+        raise DataError(f"{path}: empty file (expected a header t,x,y,z)")
+    names = [h.strip() for h in header]
+    missing = [c for c in ("t", "x", "y", "z") if c not in names]
+    if missing:
+        raise DataError(f"{path} line 1: missing column(s) {', '.join(missing)} in {names}")
+    col = {c: names.index(c) for c in names}
+    has_v = all(c in col for c in ("vx", "vy", "vz"))
+    wanted = ["t", "x", "y", "z"] + (["vx", "vy", "vz"] if has_v else [])
+    rows: list[list[float]] = []
+    lines: list[int] = []
+    for line_no, row in enumerate(reader, start=2):
+        if not row or all(not f.strip() for f in row):
+            continue
+        if len(row) != len(names):
+            raise DataError(f"{path} line {line_no}: {len(row)} fields, header has {len(names)}")
+        fields = {c: row[col[c]].strip() for c in wanted}
+        if all(fields[c] == "" for c in ("x", "y", "z")):
+            continue  # dropout: the tracker saw no ball
+        values = []
+        for c in wanted:
+            try:
+                value = float(fields[c])
+            except ValueError as exc:
+                msg = f"{path} line {line_no}: column {c}: {fields[c]!r} is not a number"
+                raise DataError(msg) from exc
+            if not math.isfinite(value):
+                raise DataError(f"{path} line {line_no}: column {c} is {fields[c]!r}")
+            values.append(value)
+        rows.append(values)
+        lines.append(line_no)
+    if not rows:
+        raise DataError(f"{path}: no data rows")
+    a = np.asarray(rows, dtype=np.float64)
+    back = np.flatnonzero(np.diff(a[:, 0]) <= 0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise DataError(
+            f"{path} line {lines[i]}: time is not increasing "
+            f"(t = {float(a[i - 1, 0])!r} then {float(a[i, 0])!r})"
+        )
+    return Trajectory(
+        t=a[:, 0],
+        positions=a[:, 1:4],
+        velocities=a[:, 4:7] if has_v else None,
+        source=str(path),
+        label=label,
+    )
+
+
+def trajectory_csv(trajectory: Trajectory) -> str:
+    """The CSV text of a trajectory (``t,x,y,z`` [+ ``vx,vy,vz``]), for a caller to write."""
+    cols = [trajectory.t[:, None], trajectory.positions]
+    header = "t,x,y,z"
+    if trajectory.velocities is not None:
+        cols.append(trajectory.velocities)
+        header += ",vx,vy,vz"
+    a = np.hstack(cols)
+    body = "\n".join(",".join(repr(float(x)) for x in row) for row in a)
+    return header + "\n" + body + "\n"
+
+
+# --------------------------------------------------------------------------------------------
+# MPI HDF5 launcher files
+# --------------------------------------------------------------------------------------------
+
+
+def read_mpi_hdf5(
+    path: str | Path,
+    *,
+    to_world: bool = True,
+    frame: FrameTransform | None = None,
+    label: str | None = None,
+) -> list[Trajectory]:
+    """Read an MPI launcher HDF5 file (one launcher setting = one spin class per file).
+
+    Args:
+        path: the ``.hdf5`` file.
+        to_world: map into the world frame (derived by :func:`mpi_launcher_frame` from this
+            file's bounces unless ``frame`` is given); False keeps the lab frame.
+        frame: a transform to use instead of deriving one.
+        label: class label; by default from the file name (``backspin``, ``no_spin``,
+            ``topspin``, ``no_spin_robot``), else the file's stem.
+
+    Returns:
+        The trajectories in the order of their group index.
+    """
+    import h5py
+
+    path = Path(path)
+    label = label or _LAUNCHER_LABELS.get(path.stem, path.stem)
+    lab = FrameTransform(name=f"{path.name} lab (not converted)")
+    try:
+        handle = h5py.File(path, "r")
+    except OSError as exc:
+        raise DataError(f"{path}: not a readable HDF5 file ({exc})") from exc
+    out: list[Trajectory] = []
+    with handle:
+        if "originals" not in handle:
+            raise DataError(f"{path}: no group 'originals' (groups: {sorted(handle.keys())})")
+        group = handle["originals"]
+        keys = sorted(group.keys(), key=lambda k: (not k.isdigit(), int(k) if k.isdigit() else 0))
+        for key in keys:
+            where = f"{path}:originals/{key}"
+            g = group[key]
+            for ds in ("time_stamps", "positions"):
+                if ds not in g:
+                    raise DataError(f"{where}: missing dataset '{ds}'")
+            t = np.asarray(g["time_stamps"], dtype=np.float64).reshape(-1)
+            p = np.asarray(g["positions"], dtype=np.float64)
+            v = np.asarray(g["velocities"], dtype=np.float64) if "velocities" in g else None
+            out.append(_build(where, t, p, v, label=label, frame=lab))
+    if not out:
+        raise DataError(f"{path}: group 'originals' is empty")
+    if not to_world:
+        return out
+    return _to_world(out, frame or mpi_launcher_frame(out, "mpi_ball_prediction " + path.stem))
+
+
+# --------------------------------------------------------------------------------------------
+# MPI ball-gun JSON zip
+# --------------------------------------------------------------------------------------------
+
+
+def read_mpi_ballgun_zip(
+    path: str | Path,
+    *,
+    timing: str = "frames",
+    frame_period: float = 1.0 / 180.0,
+    sample_period: float = 0.010,
+    max_gap_frames: int = 8,
+    to_world: bool = True,
+    frame: FrameTransform | None = None,
+) -> list[Trajectory]:
+    """Read the MPI ball-gun zip (JSON members ``{"ob": [[x, y, z, vx, vy, vz], ...]}``).
+
+    There are no timestamps. The upstream reader assumes one sample per 10 ms
+    (``timing="nominal"``: t = k · ``sample_period``), but the steps are really one or two
+    (sometimes three) frames of a ~180 Hz camera (:func:`~spinback.data.segment.frame_steps`),
+    so by default (``timing="frames"``) each step is counted in frames and t = frames ·
+    ``frame_period``. Either way ``Trajectory.nominal_dt`` records the unit, so that a
+    calibration may fit its true length. Held and zero rows are dropped; a recording is cut
+    before a gap longer than ``max_gap_frames`` frames (``"frames"``) or before its first jump
+    (``"nominal"``, :func:`~spinback.data.segment.jump_index`), after which its time axis
+    would be unreliable.
+
+    Args:
+        path: the ``.zip`` file.
+        timing: ``"frames"`` or ``"nominal"``.
+        frame_period: s, the camera frame period for ``"frames"``.
+        sample_period: s per sample for ``"nominal"``.
+        max_gap_frames: longest trusted gap, frames.
+        to_world: map into the world frame (derived by :func:`mpi_ballgun_frame` from the
+            bounces of all recordings of the zip unless ``frame`` is given).
+        frame: a transform to use instead of deriving one.
+
+    Returns:
+        One trajectory per JSON member, sorted by member name; ``label`` is the member's folder
+        (``ball_gun_pos_2``, ``new_ball_gun``, ...).
+    """
+    path = Path(path)
+    if timing not in ("frames", "nominal"):
+        raise ValueError(f"timing must be 'frames' or 'nominal', got {timing!r}")
+    unit = frame_period if timing == "frames" else sample_period
+    if not unit > 0:
+        raise ValueError(f"the sample or frame period must be positive, got {unit!r}")
+    lab = FrameTransform(name=f"{path.name} lab (not converted)")
+    try:
+        archive = zipfile.ZipFile(path)
+    except zipfile.BadZipFile as exc:
+        raise DataError(f"{path}: not a zip file ({exc})") from exc
+    out: list[Trajectory] = []
+    with archive:
+        members = sorted(n for n in archive.namelist() if n.endswith(".json"))
+        for member in members:
+            where = f"{path}:{member}"
+            a = _ballgun_rows(where, archive.read(member))
+            raw = _build(
+                where,
+                np.arange(a.shape[0]) * unit,
+                a[:, :3],
+                a[:, 3:],
+                label=member.rsplit("/", 2)[-2] if "/" in member else None,
+                frame=lab,
+            )
+            p, v = raw.positions, raw.velocities
+            assert v is not None
+            if timing == "frames":
+                steps = frame_steps(p, v, frame_period)
+                long = np.flatnonzero(steps > max_gap_frames)
+                n = int(long[0]) + 1 if long.size else p.shape[0]
+                t = np.concatenate([[0.0], np.cumsum(steps)])[:n] * frame_period
+            else:
+                cut = jump_index(raw.t, p)
+                n = p.shape[0] if cut is None else cut
+                t = raw.t[:n]
+            out.append(raw.replace(t=t, positions=p[:n], velocities=v[:n], nominal_dt=unit))
+    if not out:
+        raise DataError(f"{path}: no JSON member")
+    if not to_world:
+        return out
+    return _to_world(out, frame or mpi_ballgun_frame(out, "mpi_pam_ball_trajectories"))
+
+
+def _ballgun_rows(where: str, data: bytes) -> np.ndarray:
+    try:
+        doc = json.loads(data)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DataError(f"{where}: not valid JSON ({exc})") from exc
+    if not isinstance(doc, dict) or "ob" not in doc:
+        raise DataError(f"{where}: missing key 'ob'")
+    rows = doc["ob"]
+    if not isinstance(rows, list) or not rows:
+        raise DataError(f"{where}: 'ob' must be a non-empty list of rows")
+    for i, row in enumerate(rows):
+        if not isinstance(row, list) or len(row) != 6:
+            raise DataError(f"{where} row {i}: expected [x, y, z, vx, vy, vz], got {row!r}")
+        if not all(isinstance(x, int | float) and not isinstance(x, bool) for x in row):
+            raise DataError(f"{where} row {i}: non-numeric value in {row!r}")
+    return np.asarray(rows, dtype=np.float64)
+
+
+# --------------------------------------------------------------------------------------------
+# DeepMind ball states
+# --------------------------------------------------------------------------------------------
+
+_DM_KEYS = (
+    "pos_x",
+    "pos_y",
+    "pos_z",
+    "vel_x",
+    "vel_y",
+    "vel_z",
+    "w_vel_x",
+    "w_vel_y",
+    "w_vel_z",
+)
+
+
+def read_deepmind_states(path: str | Path, *, to_world: bool = True) -> BallStates:
+    """Read DeepMind's post-hit ball states (``serves.json`` / ``rallies.json``).
+
+    Args:
+        path: the JSON file (a list of records).
+        to_world: turn into the world frame (:func:`deepmind_frame`); False keeps theirs.
+
+    Returns:
+        The states, in file order.
+    """
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: not valid JSON ({exc})") from exc
+    if not isinstance(doc, list) or not doc:
+        raise DataError(f"{path}: expected a non-empty JSON list of state records")
+    a = np.empty((len(doc), 9))
+    ids = np.empty(len(doc), dtype=np.int64)
+    for i, rec in enumerate(doc):
+        if not isinstance(rec, dict):
+            raise DataError(f"{path} record {i}: not an object")
+        missing = [k for k in ("id", *_DM_KEYS) if k not in rec]
+        if missing:
+            raise DataError(f"{path} record {i}: missing key(s) {', '.join(missing)}")
+        for j, k in enumerate(_DM_KEYS):
+            value = rec[k]
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise DataError(f"{path} record {i}: {k} = {value!r} is not a number")
+            if not math.isfinite(value):
+                raise DataError(f"{path} record {i}: {k} is {value!r}")
+            a[i, j] = value
+        ids[i] = int(rec["id"])
+    frame = deepmind_frame() if to_world else FrameTransform(name=f"{path.name} (not converted)")
+    return BallStates(
+        positions=frame.positions(a[:, 0:3]),
+        velocities=frame.vectors(a[:, 3:6]),
+        spins=frame.vectors(a[:, 6:9]),
+        ids=ids,
+        source=str(path),
+        frame=frame,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Dispatch
+# --------------------------------------------------------------------------------------------
+
+
+def load_trajectories(paths: str | Path | Sequence[str | Path]) -> list[Trajectory]:
+    """Read trajectory files of any supported kind, by suffix (.csv, .hdf5/.h5, .zip).
+
+    A folder is read as every supported file inside it (sorted, not recursive).
+
+    Raises:
+        DataError: a malformed file; ValueError: an unsupported suffix.
+    """
+    if isinstance(paths, str | Path):
+        paths = [paths]
+    out: list[Trajectory] = []
+    for raw in paths:
+        path = Path(raw)
+        if path.is_dir():
+            files = sorted(
+                f for f in path.iterdir() if f.suffix.lower() in {".csv", ".hdf5", ".h5", ".zip"}
+            )
+            if not files:
+                raise ValueError(f"{path}: no .csv, .hdf5 or .zip file inside")
+            out.extend(load_trajectories(files))
+            continue
+        suffix = path.suffix.lower()
+        if not path.exists():
+            raise FileNotFoundError(f"no such data file: {path}")
+        if suffix == ".csv":
+            out.append(read_csv(path))
+        elif suffix in {".hdf5", ".h5"}:
+            out.extend(read_mpi_hdf5(path))
+        elif suffix == ".zip":
+            out.extend(read_mpi_ballgun_zip(path))
+        else:
+            raise ValueError(
+                f"{path}: unsupported data file (expected .csv, .hdf5/.h5 or .zip; "
+                "DeepMind states are read with read_deepmind_states)"
+            )
+    return out

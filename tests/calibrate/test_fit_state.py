@@ -1,0 +1,59 @@
+"""Timestamp-aware flight fit and the model at timestamps, against scipy DOP853 truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from spinback.calibrate import fit_flight_state, simulate_at
+from spinback.physics import BallParams
+from tests.calibrate.reference_flight import flight_positions
+
+
+def _case():
+    p0 = np.array([0.05, -1.37, 0.3])
+    v0 = np.array([0.2, 5.2, 1.6])
+    w = np.array([-90.0, 15.0, 30.0])
+    t = np.concatenate([[0.0], np.cumsum(np.random.default_rng(2).uniform(0.004, 0.008, 99))])
+    return p0, v0, w, t
+
+
+def test_simulate_at_matches_the_ode_through_a_bounce() -> None:
+    p0, v0, w, t = _case()
+    params = BallParams()
+    truth, t_b, _ = flight_positions(p0, v0, w, params, t)
+    assert t_b < t[-1]
+    model = simulate_at(p0[None], v0[None], w[None], t[None], params)[0]
+    far = np.abs(t - t_b) > 0.002
+    np.testing.assert_allclose(model[far], truth[far], atol=2e-5)  # RK4 1 ms + interpolation
+    np.testing.assert_allclose(model, truth, atol=1.5e-3)  # the samples next to the contact
+
+
+def test_fit_recovers_state_within_its_uncertainty() -> None:
+    p0, v0, w, t = _case()
+    params = BallParams()
+    rng = np.random.default_rng(7)
+    k = 40  # free flight only
+    truth, _, _ = flight_positions(p0, v0, w, params, t[:k])
+    x = truth + rng.normal(0.0, 0.001, truth.shape)
+    fit = fit_flight_state(t[:k], x, params, noise=0.001, spin_sigma=300.0, robust=False)
+    est = np.concatenate([fit.p0, fit.v0, fit.w])
+    sig = np.sqrt(np.diag(fit.covariance))
+    z = (est - np.concatenate([p0, v0, w])) / sig
+    assert np.all(np.abs(z) < 4.0), z
+    assert fit.rms == pytest.approx(0.001, rel=0.25)
+    # The spin across the flight (ω_x, ω_z: Magnus ⊥ v) is well determined, along it is not.
+    assert sig[6] < 15.0 and sig[8] < 15.0 and sig[7] > sig[6]
+
+
+def test_fixed_spin_and_input_checks() -> None:
+    p0, v0, _, t = _case()
+    truth, _, _ = flight_positions(p0, v0, np.zeros(3), BallParams(), t[:30])
+    fit = fit_flight_state(t[:30], truth, BallParams(), fit_spin=False, noise=1e-4)
+    np.testing.assert_allclose(fit.w, 0.0)
+    np.testing.assert_allclose(fit.v0, v0, atol=1e-3)
+    assert np.all(fit.covariance[6:, :] == 0)
+    with pytest.raises(ValueError, match="at least 3 samples"):
+        fit_flight_state(t[:2], truth[:2], BallParams())
+    with pytest.raises(ValueError, match="noise"):
+        fit_flight_state(t[:30], truth, BallParams(), noise=0.0)
