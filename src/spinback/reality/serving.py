@@ -14,7 +14,9 @@ Two ways to serve (:class:`ServingConfig.mode`):
   targeted generator (:mod:`spinback.env.serve`, its :class:`~spinback.env.ServeConfig` boxes);
   (v_x, v_z) are shot onto the bounce point through the *reality* physics
   (:func:`spinback.control.planner.shoot`) and every serve is validated by the environment's
-  rules (:func:`spinback.env.replay_serves`), redrawing the invalid ones.
+  rules (:func:`spinback.env.replay_serves`). An invalid serve keeps its spin and redraws its
+  launch, so that validity does not bias the spin distribution; only a spin that no launch
+  made valid in 10 tries is redrawn too (about 1 ball in 1,000, strong backspin).
 * **DeepMind replay** (``"deepmind"``): real ball states recorded just after a human or robot
   hit (google-deepmind/competitive_robot_table_tennis, CC-BY 4.0, D'Ambrosio et al., ICRA
   2025). They travel toward −y in DeepMind's frame; :func:`spinback.data.read_deepmind_states`
@@ -239,20 +241,48 @@ def draw_spins(n: int, preset: SpinPreset, rng: np.random.Generator) -> FloatArr
     return direction * np.minimum(magnitude, preset.w_max)[:, None]
 
 
+def _spins_of(
+    kind: NDArray[np.intp], presets: list[SpinPreset], rng: np.random.Generator
+) -> FloatArray:
+    """Spins for balls whose preset is ``presets[kind[i]]``, drawn preset by preset."""
+    spins = np.zeros((kind.size, 3))
+    for j, preset in enumerate(presets):
+        rows = np.flatnonzero(kind == j)
+        if rows.size:
+            spins[rows] = draw_spins(rows.size, preset, rng)
+    return spins
+
+
+#: Launch redraws for one spin before that ball's spin is redrawn too.
+_SPIN_REDRAW_AFTER = 10
+
+
 def _preset_serves(
-    spins: FloatArray, config: ServingConfig, rng: np.random.Generator, params: BallParams
+    presets: list[SpinPreset],
+    kind: NDArray[np.intp],
+    config: ServingConfig,
+    rng: np.random.Generator,
+    params: BallParams,
 ) -> ServeBatch:
-    """Valid serves with the given spins: the launch is redrawn until each serve is valid."""
+    """Valid serves of ball i spinning by ``presets[kind[i]]``.
+
+    The spin is drawn once; while a serve is invalid its launch (point, v_y, bounce point) is
+    redrawn, and after :data:`_SPIN_REDRAW_AFTER` rounds its spin too (a few extreme spins, e.g.
+    near 300 rad/s of backspin, make no valid serve from the launch boxes).
+    """
     launch = config.launch
-    n = spins.shape[0]
+    n = kind.size
+    spins = _spins_of(kind, presets, rng)
     p0, v0 = np.zeros((n, 3)), np.zeros((n, 3))
     pending = np.arange(n)
     n_drawn = 0
-    for _ in range(launch.max_rounds):
+    for round_ in range(launch.max_rounds):
         if pending.size == 0:
             break
+        if round_ >= _SPIN_REDRAW_AFTER:
+            spins[pending] = _spins_of(kind[pending], presets, rng)
         # The environment's targeted draw of launch point, v_y and bounce point (its spin
-        # columns are unused: spin_range 0); the spin stays the robot's setting.
+        # columns are unused: spin_range 0); the spin is this robot's.
         u = rng.random((pending.size, 9))
         p_c, v_guess, _, aim = _candidates(u, 0.0, launch, params.g, params.r)
         w_c = spins[pending]
@@ -312,9 +342,10 @@ def serve_balls(
 ) -> tuple[ServeBatch, NDArray[np.str_]]:
     """N valid serves of the serving robot, and the spin type of each.
 
-    Random numbers, in order: for ``"mixed"``, N uniforms choosing the presets; then per round
-    of redrawing 9 uniforms per pending ball and its spin draws (:func:`draw_spins`, preset by
-    preset). For ``"deepmind"``, one choice of N records from the valid pool.
+    Random numbers, in order: for ``"mixed"``, N uniforms choosing the presets; the N spins
+    (:func:`draw_spins`, preset by preset); then per round 9 uniforms per ball still without a
+    valid serve (and, from round :data:`_SPIN_REDRAW_AFTER` on, its new spin first). For
+    ``"deepmind"``, one choice of N records from the valid pool.
 
     Args:
         n: number of serves, ≥ 0.
@@ -342,11 +373,6 @@ def serve_balls(
     else:
         presets = [config.preset(config.mode)]
         kind = np.zeros(n, dtype=np.intp)
-    spins = np.zeros((n, 3))
-    for j, preset in enumerate(presets):
-        rows = np.flatnonzero(kind == j)
-        if rows.size:
-            spins[rows] = draw_spins(rows.size, preset, rng)
-    serves = _preset_serves(spins, config, rng, params)
+    serves = _preset_serves(presets, kind, config, rng, params)
     names = np.array([p.name for p in presets])
     return serves, names[kind] if n else np.array([], dtype=names.dtype)
