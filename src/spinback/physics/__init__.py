@@ -19,6 +19,7 @@ from spinback.physics.flight import (
     acceleration,
     fly,
     integrate,
+    rk4_step,
 )
 from spinback.physics.outcome import Failure, ReturnOutcome, classify_return
 from spinback.physics.params import BallParams, Table
@@ -40,5 +41,6 @@ __all__ = [
     "normal_from_alpha_beta",
     "racket_rebound",
     "racket_rotation",
+    "rk4_step",
     "table_rebound",
 ]

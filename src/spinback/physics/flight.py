@@ -34,6 +34,7 @@ __all__ = [
     "acceleration",
     "fly",
     "integrate",
+    "rk4_step",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -144,6 +145,36 @@ def acceleration(v: ArrayLike, w: ArrayLike, params: BallParams) -> FloatArray:
     return a
 
 
+def rk4_step(
+    p: FloatArray, v: FloatArray, w: FloatArray, h: float | FloatArray, params: BallParams
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """One classical RK4 step of the flight (numpy reference path), spin decaying as e^(−λt).
+
+    Args:
+        p: positions, (..., 3) m.
+        v: velocities, (..., 3) m/s.
+        w: spins, (..., 3) rad/s.
+        h: step, s: a number, or (..., 1) for a step per ball (negative steps go backward).
+        params: ball parameters.
+
+    Returns:
+        (p, v, w) after the step.
+    """
+    lam = params.spin_decay
+    w_half = w * np.exp(-lam * np.asarray(h) / 2)
+    w_end = w * np.exp(-lam * np.asarray(h))
+    k1 = acceleration(v, w, params)
+    v2 = v + 0.5 * h * k1
+    k2 = acceleration(v2, w_half, params)
+    v3 = v + 0.5 * h * k2
+    k3 = acceleration(v3, w_half, params)
+    v4 = v + h * k3
+    k4 = acceleration(v4, w_end, params)
+    p = p + h / 6.0 * (v + 2 * v2 + 2 * v3 + v4)
+    v = v + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return p, v, w_end
+
+
 def integrate(
     p: ArrayLike,
     v: ArrayLike,
@@ -186,24 +217,13 @@ def integrate(
     rest = duration - n_full * dt
     if rest > 1e-12:
         steps.append(rest)
-    lam = params.spin_decay
     for h in steps:
         if method == "euler":
             a = acceleration(v, w, params)
             p, v = p + h * v, v + h * a
+            w = w * math.exp(-params.spin_decay * h)
         else:
-            w_half = w * math.exp(-lam * h / 2)
-            w_end = w * math.exp(-lam * h)
-            k1 = acceleration(v, w, params)
-            v2 = v + 0.5 * h * k1
-            k2 = acceleration(v2, w_half, params)
-            v3 = v + 0.5 * h * k2
-            k3 = acceleration(v3, w_half, params)
-            v4 = v + h * k3
-            k4 = acceleration(v4, w_end, params)
-            p = p + h / 6.0 * (v + 2 * v2 + 2 * v3 + v4)
-            v = v + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        w = w * math.exp(-lam * h)
+            p, v, w = rk4_step(p, v, w, h, params)
     return p, v
 
 

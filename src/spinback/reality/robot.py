@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from spinback.control.types import HitState, RacketCommand
-from spinback.physics import BallParams, ReturnOutcome, acceleration
+from spinback.physics import BallParams, ReturnOutcome, rk4_step
 from spinback.reality.serving import tilt
 
 __all__ = [
@@ -224,7 +224,7 @@ def shift_along_flight(
 ) -> HitState:
     """The ball states δt later (or earlier, δt < 0) along their free flights.
 
-    Classical RK4 (with the spin decaying as e^(−λt), as :func:`spinback.physics.integrate`) in
+    Classical RK4 (:func:`spinback.physics.flight.rk4_step`, spin decaying as e^(−λt)) in
     m equal steps per ball of δt_i/m, m = ⌈max|δt|/max_step⌉; no events (the short shifts
     here stay clear of the table, which ends 0.2 m before the hitting plane). Backward shifts
     integrate the same equations with negative steps.
@@ -248,20 +248,9 @@ def shift_along_flight(
         return HitState(t=hit.t.copy(), p=hit.p.copy(), v=hit.v.copy(), w=hit.w.copy())
     m = math.ceil(largest / max_step - 1e-12)
     h = (shift / m)[:, None]
-    lam = params.spin_decay
-    half, full = np.exp(-lam * h / 2), np.exp(-lam * h)
     p, v, w = hit.p.copy(), hit.v.copy(), hit.w.copy()
     for _ in range(m):
-        k1 = acceleration(v, w, params)
-        v2 = v + 0.5 * h * k1
-        k2 = acceleration(v2, w * half, params)
-        v3 = v + 0.5 * h * k2
-        k3 = acceleration(v3, w * half, params)
-        v4 = v + h * k3
-        k4 = acceleration(v4, w * full, params)
-        p = p + h / 6.0 * (v + 2 * v2 + 2 * v3 + v4)
-        v = v + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        w = w * full
+        p, v, w = rk4_step(p, v, w, h, params)
     return HitState(t=hit.t + shift, p=p, v=v, w=w)
 
 
