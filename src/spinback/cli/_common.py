@@ -27,6 +27,17 @@ def load_params(path: Path | None) -> BallParams:
         raise typer.BadParameter(str(exc), param_hint="--params") from exc
 
 
+def read_json_object(path: Path) -> dict[str, Any]:
+    """A JSON object from a file the user gave us (parsed and checked, never executed)."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read a JSON object ({exc})") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a JSON object, got {type(data).__name__}")
+    return data
+
+
 def write_json(path: Path, data: Any) -> None:
     """Write ``data`` as indented JSON, atomically."""
     atomic_write_text(path, json.dumps(data, indent=2) + "\n")

@@ -234,6 +234,9 @@ def _hist_rows(
                     )
             ax.set_title(f"{g}: {label}", fontsize=8)
             ax.set_xlabel(unit, fontsize=8)
+            ax.set_ylabel("balls (log)", fontsize=8)
+            if data:
+                ax.set_yscale("log")  # the oracle is a spike at 0: a log axis keeps the rest
             ax.tick_params(labelsize=7)
             if i == 0 and j == 0 and data:
                 ax.legend(fontsize=7)

@@ -1,0 +1,282 @@
+"""The paper's §IV simulation study, regenerated: train per group, evaluate every policy, report.
+
+For each group: train the DRL policy (as ``spinback train``), then stroke the same seeded test
+balls with ``drl``, ``traditional`` (constant spin, the paper's baseline), ``fit`` and ``oracle``.
+The run folder holds, per group, the training run and its evaluation; at the top,
+``results.json`` (the results objects of design.md, one per group × policy, and how the run was
+made), ``report.md`` and ``figures/*.png``.
+
+Re-running on the same folder skips the groups already evaluated and resumes an interrupted
+training from its last checkpoint. The study's settings are stored in ``study.json``; re-running
+with other settings on the same folder is refused rather than mixing two studies.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import platform
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spinback.env.groups import PAPER_GROUPS, parse_group
+from spinback.experiments.evaluate import evaluate_policy, make_policy
+from spinback.experiments.metrics import EpisodeErrors
+from spinback.experiments.report import (
+    figure_errors,
+    figure_spin_errors,
+    figure_training,
+    markdown_report,
+)
+from spinback.physics import BallParams
+from spinback.physics._io import atomic_write_bytes, atomic_write_text
+
+__all__ = ["POLICIES", "StudyConfig", "run_study"]
+
+#: Policies evaluated per group, in report order.
+POLICIES = ("drl", "traditional", "fit", "oracle")
+
+#: progress(event, group, done, total): event is "train" (episodes done of total), "evaluate"
+#: (policies done of total), "done" (the group is finished) or "skip" (it was done earlier).
+Progress = Callable[[str, str, int, int], None]
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """Settings of one study.
+
+    Attributes:
+        groups: group names ``W-nx-ny-nz`` (the paper's six by default).
+        episodes: training episodes per group (the paper: 50,000).
+        test_episodes: test balls per group and policy (the paper: 1,000).
+        seed: the run seed (training and test balls derive from it).
+        train_overrides: fields of :class:`spinback.learning.config.TrainConfig` to change
+            from its defaults (e.g. a smaller encoder pre-training), the same for every group;
+            ``group``, ``episodes`` and ``seed`` come from the study.
+    """
+
+    groups: tuple[str, ...] = PAPER_GROUPS
+    episodes: int = 50_000
+    test_episodes: int = 1_000
+    seed: int = 0
+    train_overrides: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.groups:
+            raise ValueError("StudyConfig.groups must name at least one group")
+        object.__setattr__(self, "groups", tuple(parse_group(g).name for g in self.groups))
+        for name in ("episodes", "test_episodes"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"StudyConfig.{name} must be a positive integer, got {value!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"StudyConfig.seed must be a non-negative integer, got {self.seed!r}")
+        fixed = sorted({"group", "episodes", "seed"} & set(self.train_overrides))
+        if fixed:
+            raise ValueError(
+                f"StudyConfig.train_overrides may not set {', '.join(fixed)}: the study sets them"
+            )
+        object.__setattr__(self, "train_overrides", dict(self.train_overrides))
+        self.train_config(self.groups[0])  # validates the overrides (names the bad field)
+
+    def train_config(self, group: str):
+        """The training configuration of one group."""
+        from spinback.learning.config import TrainConfig  # torch is imported only here
+
+        return TrainConfig.from_dict(
+            {**self.train_overrides, "group": group, "episodes": self.episodes, "seed": self.seed}
+        )
+
+
+def _versions() -> dict[str, str]:
+    out = {}
+    for name in ("spinback", "numpy", "scipy", "numba", "torch"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:  # pragma: no cover - torch is installed with it
+            out[name] = "not installed"
+    return out
+
+
+def _machine() -> str:
+    return (
+        f"{platform.machine()}, {os.cpu_count()} CPU(s), {platform.system()} {platform.release()}"
+    )
+
+
+def _check_study(out: Path, config: StudyConfig, params: BallParams) -> None:
+    """Write ``study.json`` on the first run; refuse to resume a study made with other settings."""
+    path = out / "study.json"
+    current = {"study": asdict(config), "params": params.to_dict()}
+    current = json.loads(json.dumps(current))  # tuples → lists, as stored
+    if path.exists():
+        try:
+            stored = json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: not valid JSON ({exc})") from exc
+        if stored != current:
+            raise ValueError(
+                f"{out} holds a study made with other settings ({path}); use another --out "
+                "folder or the same settings"
+            )
+    else:
+        atomic_write_text(path, json.dumps(current, indent=2) + "\n")
+
+
+def _save_errors(path: Path, errors: EpisodeErrors) -> None:
+    import io
+
+    buf = io.BytesIO()
+    np.savez(buf, **errors.to_arrays())
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def _load_errors(path: Path) -> EpisodeErrors:
+    with np.load(path, allow_pickle=False) as z:
+        return EpisodeErrors(
+            success=z["success"],
+            failure=z["failure"],
+            landing_error=z["landing_error"],
+            net_height_error=z["net_height_error"],
+            reward=z["reward"],
+            spin_error=z["spin_error"] if "spin_error" in z.files else None,
+        )
+
+
+def _training_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """(episodes, moving reward) from a training run's CSV log, if there is one."""
+    path = run_dir / "log.csv"  # written by spinback.learning.train
+    if not path.exists():
+        return None
+    with path.open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    if not rows:
+        return None
+    episodes = np.array([float(r["episodes"]) for r in rows])
+    reward = np.array([float(r["moving_reward"]) for r in rows])
+    return episodes, reward
+
+
+def _study_group(
+    out: Path,
+    group: str,
+    config: StudyConfig,
+    params: BallParams,
+    progress: Progress | None,
+) -> tuple[list[dict[str, Any]], dict[str, EpisodeErrors], float]:
+    """Train and evaluate one group (or load it when it is done). Returns results, errors and
+    the training wall time (s)."""
+    from spinback.learning.train import train  # torch is imported only here
+
+    group_dir = out / "groups" / group
+    done = group_dir / "evaluation.json"
+    if done.exists():
+        stored = json.loads(done.read_text())
+        if progress:
+            progress("skip", group, 1, 1)
+        errors = {p: _load_errors(group_dir / f"errors_{p}.npz") for p in POLICIES}
+        return stored["results"], errors, float(stored["training_time_s"])
+    run_dir = group_dir / "train"
+    t0 = time.perf_counter()
+    train_config = config.train_config(group)
+
+    def on_train(phase: str, done_steps: int, total: int, _info: dict[str, float]) -> None:
+        if progress and phase == "agent":
+            progress("train", group, done_steps, total)
+
+    train(train_config, run_dir, params=params, progress=on_train)
+    training_time = time.perf_counter() - t0
+    results, errors = [], {}
+    for i, name in enumerate(POLICIES):
+        if progress:
+            progress("evaluate", group, i, len(POLICIES))
+        policy = make_policy(name, group, params, checkpoint=run_dir if name == "drl" else None)
+        evaluation = evaluate_policy(
+            policy, group, episodes=config.test_episodes, seed=config.seed, params=params
+        )
+        results.append(evaluation.results)
+        errors[name] = evaluation.errors
+        _save_errors(group_dir / f"errors_{name}.npz", evaluation.errors)
+    payload = {"results": results, "training_time_s": training_time}
+    atomic_write_text(done, json.dumps(payload, indent=2) + "\n")
+    return results, errors, training_time
+
+
+def run_study(
+    out: Path,
+    config: StudyConfig,
+    *,
+    params: BallParams | None = None,
+    command: str = "spinback reproduce",
+    progress: Progress | None = None,
+) -> list[dict[str, Any]]:
+    """Run (or resume) the study into ``out``; write results.json, report.md and figures.
+
+    Args:
+        out: the run folder.
+        config: the study's settings.
+        params: ball parameters of the simulated world (Table 1 by default).
+        command: the command line to record in the report.
+        progress: called as training and evaluation advance.
+
+    Returns:
+        The results objects, one per group × policy.
+    """
+    params = params or BallParams()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    _check_study(out, config, params)
+    t0 = time.perf_counter()
+    results: list[dict[str, Any]] = []
+    errors: dict[str, dict[str, EpisodeErrors]] = {}
+    training_time: dict[str, float] = {}
+    for group in config.groups:
+        rows, errs, t_train = _study_group(out, group, config, params, progress)
+        if progress:
+            progress("done", group, 1, 1)
+        results += rows
+        errors[group] = errs
+        training_time[group] = t_train
+    figures_dir = out / "figures"
+    figures_dir.mkdir(exist_ok=True)
+    curves = {}
+    for group in config.groups:
+        curve = _training_curve(out / "groups" / group / "train")
+        if curve is not None:
+            curves[group] = curve
+    figures = []
+    if curves:
+        figure_training(curves, figures_dir / "training_reward.png")
+        figures.append("figures/training_reward.png")
+    figure_errors(errors, figures_dir / "landing_and_net_errors.png", POLICIES)
+    figure_spin_errors(errors, figures_dir / "spin_errors.png", ("drl", "fit", "traditional"))
+    figures += ["figures/landing_and_net_errors.png", "figures/spin_errors.png"]
+    run = {
+        "command": command,
+        "seed": config.seed,
+        "episodes": config.episodes,
+        "test_episodes": config.test_episodes,
+        "groups": list(config.groups),
+        "wall_time_s": time.perf_counter() - t0,
+        "training_time_s": training_time,
+        "machine": _machine(),
+        "versions": _versions(),
+        "params": params.to_dict(),
+    }
+    atomic_write_text(
+        out / "results.json", json.dumps({"run": run, "results": results}, indent=2) + "\n"
+    )
+    atomic_write_text(out / "report.md", markdown_report(results, figures=figures, run=run))
+    return results
+
+
+def groups_from_names(names: Sequence[str] | None) -> tuple[str, ...]:
+    """The groups to study: the given names, or the paper's six."""
+    return tuple(names) if names else PAPER_GROUPS
