@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from spinback.physics._arrays import as_vectors
 from spinback.physics.params import BallParams
 
 __all__ = [
@@ -23,16 +24,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-
-
-def _vec(x: ArrayLike, name: str) -> FloatArray:
-    arr = np.asarray(x, dtype=np.float64)
-    if arr.ndim == 0 or arr.shape[-1] != 3:
-        raise ValueError(f"{name} must have a last axis of length 3, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        bad = np.argwhere(~np.isfinite(arr))[0]
-        raise ValueError(f"{name} has a non-finite value at index {tuple(int(i) for i in bad)}")
-    return arr
 
 
 def table_slip(v: ArrayLike, w: ArrayLike, params: BallParams) -> FloatArray:
@@ -67,8 +58,8 @@ def table_rebound(v: ArrayLike, w: ArrayLike, params: BallParams) -> tuple[Float
     Returns:
         (v_out, w_out), each (..., 3).
     """
-    v = _vec(v, "v")
-    w = _vec(w, "w")
+    v = as_vectors(v, "v")
+    w = as_vectors(w, "w")
     v, w = np.broadcast_arrays(v, w)
     s = table_slip(v, w, params)
     s_norm = np.hypot(s[..., 0], s[..., 1])
@@ -131,7 +122,7 @@ def alpha_beta_from_normal(normal: ArrayLike) -> tuple[FloatArray, FloatArray]:
     Returns:
         (alpha, beta), each (...,) rad.
     """
-    n = _vec(normal, "normal")
+    n = as_vectors(normal, "normal")
     n = n / np.linalg.norm(n, axis=-1, keepdims=True)
     alpha = np.arcsin(np.clip(-n[..., 1], -1.0, 1.0))
     beta = np.arctan2(n[..., 0], n[..., 2])
@@ -178,10 +169,10 @@ def racket_rebound(
     Returns:
         (v_out, w_out), each (..., 3).
     """
-    v = _vec(v, "v")
-    w = _vec(w, "w")
-    vr = _vec(racket_velocity, "racket_velocity")
-    n = _vec(racket_normal, "racket_normal")
+    v = as_vectors(v, "v")
+    w = as_vectors(w, "w")
+    vr = as_vectors(racket_velocity, "racket_velocity")
+    n = as_vectors(racket_normal, "racket_normal")
     norm = np.linalg.norm(n, axis=-1, keepdims=True)
     if np.any(np.abs(norm - 1.0) > 1e-6):
         raise ValueError("racket_normal must be unit vectors")

@@ -25,6 +25,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from spinback.physics._arrays import as_vectors
 from spinback.physics.params import BallParams, Table
 
 __all__ = [
@@ -116,16 +117,6 @@ class FlightResult:
 # --------------------------------------------------------------------------------------------
 
 
-def _as_vectors(x: ArrayLike, name: str) -> FloatArray:
-    arr = np.asarray(x, dtype=np.float64)
-    if arr.ndim == 0 or arr.shape[-1] != 3:
-        raise ValueError(f"{name} must have a last axis of length 3, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        bad = np.argwhere(~np.isfinite(arr))[0]
-        raise ValueError(f"{name} has a non-finite value at index {tuple(int(i) for i in bad)}")
-    return arr
-
-
 def acceleration(v: ArrayLike, w: ArrayLike, params: BallParams) -> FloatArray:
     """Acceleration of a ball in flight, v̇ = −k_d‖v‖v + k_m ω×v − g e_z (Eq. 2, corrected).
 
@@ -137,8 +128,8 @@ def acceleration(v: ArrayLike, w: ArrayLike, params: BallParams) -> FloatArray:
     Returns:
         (..., 3) m/s².
     """
-    v = _as_vectors(v, "v")
-    w = _as_vectors(w, "w")
+    v = as_vectors(v, "v")
+    w = as_vectors(w, "w")
     speed = np.linalg.norm(v, axis=-1, keepdims=True)
     a = -params.k_d * speed * v + params.k_m * np.cross(w, v)
     a[..., 2] -= params.g
@@ -202,9 +193,9 @@ def integrate(
     Returns:
         (p, v) at ``duration``, each (..., 3).
     """
-    p = _as_vectors(p, "p").copy()
-    v = _as_vectors(v, "v").copy()
-    w = _as_vectors(w, "w").copy()
+    p = as_vectors(p, "p").copy()
+    v = as_vectors(v, "v").copy()
+    w = as_vectors(w, "w").copy()
     if not (math.isfinite(duration) and duration >= 0):
         raise ValueError(f"duration must be finite and non-negative, got {duration!r}")
     if not (math.isfinite(dt) and dt > 0):
@@ -678,9 +669,9 @@ def fly(
         PhysicsError: a ball's state diverged (names the first such ball).
     """
     table = table or Table()
-    pa = np.atleast_2d(_as_vectors(p, "p"))
-    va = np.atleast_2d(_as_vectors(v, "v"))
-    wa = np.atleast_2d(_as_vectors(w, "w"))
+    pa = np.atleast_2d(as_vectors(p, "p"))
+    va = np.atleast_2d(as_vectors(v, "v"))
+    wa = np.atleast_2d(as_vectors(w, "w"))
     if not (pa.ndim == va.ndim == wa.ndim == 2):
         raise ValueError("p, v, w must be (N, 3) arrays")
     pa, va, wa = np.broadcast_arrays(pa, va, wa)
