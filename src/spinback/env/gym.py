@@ -109,18 +109,37 @@ class EnvConfig:
         return 3 if self.action == "spin" else 5
 
 
-def _make_config(
+def _setup(
     task: TaskConfig | None,
     group: Group | str | None,
     random_target: bool | None,
+    params: BallParams | None,
+    render_mode: str | None,
     **options: Any,
-) -> EnvConfig:
+) -> tuple[EnvConfig, BallParams, spaces.Box, spaces.Box]:
+    """One (sub-)env's config, ball parameters, observation space and action space.
+
+    Args:
+        task: the episode setting (default :class:`~spinback.env.episode.TaskConfig`).
+        group: overrides ``task.group``.
+        random_target: overrides ``task.target_mode``.
+        params: ball parameters (Table 1 by default).
+        render_mode: must be None.
+        **options: the other fields of :class:`EnvConfig`.
+
+    Raises:
+        ValueError: ``render_mode`` is set, or a bad setting.
+    """
+    if render_mode is not None:
+        raise ValueError(f"render_mode must be None, got {render_mode!r}")
     task = task or TaskConfig()
     if group is not None:
         task = replace(task, group=parse_group(group))
     if random_target is not None:
         task = replace(task, target_mode="random" if random_target else "fixed")
-    return EnvConfig(task=task, **options)
+    config = EnvConfig(task=task, **options)
+    action_space = spaces.Box(-1.0, 1.0, shape=(config.action_dim,), dtype=np.float32)
+    return config, params or BallParams(), _observation_space(config), action_space
 
 
 def action_to_command(
@@ -267,22 +286,19 @@ class ReturnBallEnv(gymnasium.Env[NDArray[np.float32], NDArray[np.float32]]):
         params: BallParams | None = None,
         render_mode: str | None = None,
     ) -> None:
-        if render_mode is not None:
-            raise ValueError(f"render_mode must be None, got {render_mode!r}")
-        self.config = _make_config(
+        self.config, self.params, self.observation_space, self.action_space = _setup(
             task,
             group,
             random_target,
+            params,
+            render_mode,
             action=action,
             planner=planner,
             solver=solver,
             spin_scale=spin_scale,
             max_racket_speed=max_racket_speed,
         )
-        self.params = params or BallParams()
         self.render_mode = render_mode
-        self.observation_space = _observation_space(self.config)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(self.config.action_dim,), dtype=np.float32)
         self._tasks: TaskBatch | None = None
         self._obs: NDArray[np.float32] | None = None
 
@@ -361,25 +377,20 @@ class ReturnBallVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], ND
     ) -> None:
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if render_mode is not None:
-            raise ValueError(f"render_mode must be None, got {render_mode!r}")
         self.num_envs = int(num_envs)
-        self.config = _make_config(
+        self.config, self.params, self.single_observation_space, self.single_action_space = _setup(
             task,
             group,
             random_target,
+            params,
+            render_mode,
             action=action,
             planner=planner,
             solver=solver,
             spin_scale=spin_scale,
             max_racket_speed=max_racket_speed,
         )
-        self.params = params or BallParams()
         self.render_mode = render_mode
-        self.single_observation_space = _observation_space(self.config)
-        self.single_action_space = spaces.Box(
-            -1.0, 1.0, shape=(self.config.action_dim,), dtype=np.float32
-        )
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
