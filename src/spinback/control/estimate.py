@@ -48,6 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from spinback.control.types import HitState
 from spinback.physics import BallParams, FlightStatus, Table, fly
+from spinback.physics._checks import check_positive
 
 __all__ = ["FitConfig", "FitResult", "estimate_hit_state", "fit_initial_state"]
 
@@ -115,8 +116,7 @@ class FitConfig:
                 f"got {self.noise_halfwidth!r}"
             )
         object.__setattr__(self, "noise_halfwidth", hw)
-        if not (math.isfinite(self.noise_floor) and self.noise_floor > 0):
-            raise ValueError(f"FitConfig.noise_floor must be positive, got {self.noise_floor!r}")
+        check_positive(self, ("noise_floor",))
         if self.spin_range is not None and not (
             math.isfinite(self.spin_range) and self.spin_range > 0
         ):
@@ -131,10 +131,7 @@ class FitConfig:
             raise ValueError(
                 f"FitConfig.min_points must be at least 4 (9 unknowns), got {self.min_points!r}"
             )
-        for name in ("decrement_tolerance", "lambda_init", "max_speed", "max_spin"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"FitConfig.{name} must be positive, got {value!r}")
+        check_positive(self, ("decrement_tolerance", "lambda_init", "max_speed", "max_spin"))
 
     @classmethod
     def for_group(

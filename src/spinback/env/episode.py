@@ -36,19 +36,11 @@ from spinback.physics import (
     fly,
     racket_rebound,
 )
+from spinback.physics._checks import check_finite_fields, check_positive, check_range
 
 __all__ = ["EpisodeResult", "TaskBatch", "TaskConfig", "play", "sample_tasks", "tasks_from_serves"]
 
 FloatArray = NDArray[np.float64]
-
-
-def _pair(value: tuple[float, float], name: str) -> None:
-    if (
-        len(value) != 2
-        or not all(isinstance(x, int | float) and math.isfinite(x) for x in value)
-        or value[0] > value[1]
-    ):
-        raise ValueError(f"TaskConfig.{name} must be (low, high) with low ≤ high, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -105,16 +97,11 @@ class TaskConfig:
                 f"TaskConfig.target_mode must be 'fixed' or 'random', got {self.target_mode!r}"
             )
         for name in ("target_x_range", "target_y_range", "net_height_range"):
-            _pair(getattr(self, name), name)
+            check_range(getattr(self, name), f"TaskConfig.{name}")
         if len(self.target) != 2 or not all(math.isfinite(x) for x in self.target):
             raise ValueError(f"TaskConfig.target must be two finite numbers, got {self.target!r}")
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, float | int) and not math.isfinite(value):
-                raise ValueError(f"TaskConfig.{f.name} must be finite, got {value!r}")
-        for name in ("obs_interval", "return_dt", "return_t_max"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"TaskConfig.{name} must be positive, got {getattr(self, name)!r}")
+        check_finite_fields(self)
+        check_positive(self, ("obs_interval", "return_dt", "return_t_max"))
         for name in ("n_points", "obs_substeps"):
             value = getattr(self, name)
             if int(value) != value or value < 1:

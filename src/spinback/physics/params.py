@@ -13,19 +13,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from spinback.physics._checks import check_finite_fields, check_positive
+
 __all__ = ["BallParams", "Table"]
-
-
-def _check_finite(obj: Any) -> None:
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        if isinstance(value, float | int) and not math.isfinite(value):
-            raise ValueError(f"{type(obj).__name__}.{f.name} must be finite, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -67,10 +61,8 @@ class BallParams:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, float | int):
                 raise ValueError(f"BallParams.{name} must be a number, got {value!r}")
-        _check_finite(self)
-        for name in ("m", "r", "g", "A", "k_v", "k_w"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"BallParams.{name} must be positive, got {getattr(self, name)!r}")
+        check_finite_fields(self)
+        check_positive(self, ("m", "r", "g", "A", "k_v", "k_w"))
         for name in ("C_d", "C_m", "rho", "mu", "spin_decay"):
             if getattr(self, name) < 0:
                 raise ValueError(
@@ -160,10 +152,8 @@ class Table:
     floor_z: float = -0.76
 
     def __post_init__(self) -> None:
-        _check_finite(self)
-        for name in ("length", "width", "net_height"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"Table.{name} must be positive, got {getattr(self, name)!r}")
+        check_finite_fields(self)
+        check_positive(self, ("length", "width", "net_height"))
         if self.floor_z >= 0:
             raise ValueError(f"Table.floor_z must be below the surface, got {self.floor_z!r}")
 

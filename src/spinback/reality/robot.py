@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from spinback.control.types import HitState, RacketCommand
 from spinback.physics import BallParams, ReturnOutcome, rk4_step
+from spinback.physics._checks import check_numbers
 from spinback.reality.serving import tilt
 
 __all__ = [
@@ -40,18 +41,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-
-
-def _check_fields(obj: object, names: tuple[str, ...], *, positive: tuple[str, ...] = ()) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ValueError(f"{type(obj).__name__}.{name} must be a number, got {value!r}")
-        if not math.isfinite(value) or value < 0 or (name in positive and value == 0):
-            kind = "positive" if name in positive else "≥ 0"
-            raise ValueError(
-                f"{type(obj).__name__}.{name} must be finite and {kind}, got {value!r}"
-            )
 
 
 def _check_mm(obj: object, name: str) -> None:
@@ -90,7 +79,7 @@ class CameraConfig:
     outcome_noise_mm: tuple[float, float, float] = (2.0, 2.0, 2.0)
 
     def __post_init__(self) -> None:
-        _check_fields(self, ("rate_hz", "drop_prob", "latency"), positive=("rate_hz",))
+        check_numbers(self, ("rate_hz", "drop_prob", "latency"), positive=("rate_hz",))
         if isinstance(self.n_points, bool) or int(self.n_points) != self.n_points:
             raise ValueError(f"CameraConfig.n_points must be an integer, got {self.n_points!r}")
         if self.n_points < 2:
@@ -125,7 +114,7 @@ class RobotConfig:
     timing_clip: float = 3.0
 
     def __post_init__(self) -> None:
-        _check_fields(
+        check_numbers(
             self,
             ("velocity_gain", "velocity_error", "normal_error_deg", "timing_error", "timing_clip"),
             positive=("velocity_gain", "timing_clip"),

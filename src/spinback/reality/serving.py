@@ -48,6 +48,7 @@ from spinback.control.planner import shoot
 from spinback.data import read_deepmind_states
 from spinback.env.serve import ServeBatch, ServeConfig, _candidates, replay_serves
 from spinback.physics import BallParams
+from spinback.physics._checks import check_numbers
 
 __all__ = [
     "BACKSPIN",
@@ -109,12 +110,7 @@ class SpinPreset:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "axis", _unit(self.axis, f"SpinPreset({self.name!r}).axis"))
-        for name in ("mean", "spread", "axis_scatter_deg", "flip_prob", "w_max"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ValueError(f"SpinPreset.{name} must be a number, got {value!r}")
-            if not math.isfinite(value) or value < 0:
-                raise ValueError(f"SpinPreset.{name} must be finite and ≥ 0, got {value!r}")
+        check_numbers(self, ("mean", "spread", "axis_scatter_deg", "flip_prob", "w_max"))
         if self.mean <= 0 or self.w_max < self.mean:
             raise ValueError(
                 f"SpinPreset needs 0 < mean ≤ w_max, got mean={self.mean!r}, w_max={self.w_max!r}"

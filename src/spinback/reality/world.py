@@ -43,7 +43,6 @@ observations and robot errors.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -55,6 +54,7 @@ from spinback.env.episode import EpisodeResult, TaskBatch, TaskConfig, play, tas
 from spinback.env.groups import Group
 from spinback.env.reward import RewardConfig
 from spinback.physics import BallParams
+from spinback.physics._checks import check_range
 from spinback.reality.robot import (
     CameraConfig,
     Execution,
@@ -95,15 +95,6 @@ REALITY_BALL = BallParams(
     e_r=0.80,
     k_w=2300.0,
 )
-
-
-def _pair(value: tuple[float, float], name: str) -> None:
-    if (
-        len(value) != 2
-        or not all(isinstance(x, int | float) and math.isfinite(x) for x in value)
-        or value[0] > value[1]
-    ):
-        raise ValueError(f"RealityConfig.{name} must be (low, high) with low ≤ high, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -156,7 +147,7 @@ class RealityConfig:
                     f"RealityConfig.{name} must be a {kind.__name__}, got {getattr(self, name)!r}"
                 )
         for name in ("target_x_range", "target_y_range", "net_height_range"):
-            _pair(getattr(self, name), name)
+            check_range(getattr(self, name), f"RealityConfig.{name}")
         # The rest (target mode and values, flight settings) is checked by the TaskConfig.
         self.task_config()
 

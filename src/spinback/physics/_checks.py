@@ -1,0 +1,74 @@
+"""Field checks shared by the frozen parameter and config dataclasses of every package.
+
+Each raises a ValueError that names the class and the field (``BallParams.m must be positive,
+got -1``), so a bad setting is reported the same way wherever it is defined.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+__all__ = ["check_finite_fields", "check_numbers", "check_positive", "check_range"]
+
+
+def check_finite_fields(obj: Any) -> None:
+    """Every int or float field of the dataclass instance ``obj`` is finite.
+
+    Raises:
+        ValueError: ``Class.field must be finite``.
+    """
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if isinstance(value, float | int) and not math.isfinite(value):
+            raise ValueError(f"{type(obj).__name__}.{f.name} must be finite, got {value!r}")
+
+
+def check_positive(obj: object, names: tuple[str, ...]) -> None:
+    """The fields ``names`` of ``obj`` are finite and > 0.
+
+    Raises:
+        ValueError: ``Class.field must be positive``.
+    """
+    for name in names:
+        value = getattr(obj, name)
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{type(obj).__name__}.{name} must be positive, got {value!r}")
+
+
+def check_numbers(obj: object, names: tuple[str, ...], *, positive: tuple[str, ...] = ()) -> None:
+    """The fields ``names`` of ``obj`` are numbers (not bools), finite and ≥ 0 (> 0 for those
+    also in ``positive``).
+
+    Raises:
+        ValueError: ``Class.field must be a number`` or ``... must be finite and ≥ 0``
+            (``... and positive``).
+    """
+    for name in names:
+        value = getattr(obj, name)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"{type(obj).__name__}.{name} must be a number, got {value!r}")
+        if not math.isfinite(value) or value < 0 or (name in positive and value == 0):
+            kind = "positive" if name in positive else "≥ 0"
+            raise ValueError(
+                f"{type(obj).__name__}.{name} must be finite and {kind}, got {value!r}"
+            )
+
+
+def check_range(value: tuple[float, float], where: str) -> None:
+    """``value`` is (low, high): two finite numbers with low ≤ high.
+
+    Args:
+        value: the range to check.
+        where: its name in the message (``"TaskConfig.target_x_range"``).
+
+    Raises:
+        ValueError: ``where must be (low, high) with low ≤ high``.
+    """
+    if (
+        len(value) != 2
+        or not all(isinstance(x, int | float) and math.isfinite(x) for x in value)
+        or value[0] > value[1]
+    ):
+        raise ValueError(f"{where} must be (low, high) with low ≤ high, got {value!r}")
