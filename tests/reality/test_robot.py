@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -80,16 +81,7 @@ def test_perfect_robot_and_infeasible_rows() -> None:
     feasible = np.ones(50, dtype=bool)
     feasible[::3] = False
     issue = np.where(feasible, 0, CommandIssue.PLAN_INFEASIBLE).astype(np.int8)
-    bad = RacketCommand(
-        velocity=vel,
-        normal=cmd.normal,
-        alpha=cmd.alpha,
-        beta=cmd.beta,
-        feasible=feasible,
-        issue=issue,
-        planned_v=cmd.planned_v,
-        residual_spin=cmd.residual_spin,
-    )
+    bad = dataclasses.replace(cmd, velocity=vel, feasible=feasible, issue=issue)
     out_bad, ex_bad = execute(bad, RobotConfig(), np.random.default_rng(4))
     out_ok, ex_ok = execute(cmd, RobotConfig(), np.random.default_rng(4))
     assert np.all(np.isnan(out_bad.velocity[::3]))

@@ -16,6 +16,7 @@ Each can be run with the other planner (``planner="parabolic" | "aerodynamic"``)
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -68,16 +69,7 @@ def flag_unusable(command: RacketCommand, usable: NDArray[np.bool_]) -> RacketCo
     feasible = command.feasible & ~bad
     issue = command.issue.copy()
     issue[bad] = CommandIssue.PLAN_INFEASIBLE
-    return RacketCommand(
-        velocity=command.velocity,
-        normal=command.normal,
-        alpha=command.alpha,
-        beta=command.beta,
-        feasible=feasible,
-        issue=issue,
-        planned_v=command.planned_v,
-        residual_spin=command.residual_spin,
-    )
+    return dataclasses.replace(command, feasible=feasible, issue=issue)
 
 
 @dataclass(frozen=True)

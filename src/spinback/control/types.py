@@ -87,6 +87,21 @@ class RacketCommand:
     def __len__(self) -> int:
         return int(self.velocity.shape[0])
 
+    def well_formed(self) -> NDArray[np.bool_]:
+        """(N,) bool: the velocity is finite and the normal a finite unit vector (to 1e-6).
+
+        The contents of an infeasible command may be anything (NaN included); these are the
+        rows that can be executed as given.
+        """
+        velocity = np.asarray(self.velocity, dtype=np.float64)
+        normal = np.asarray(self.normal, dtype=np.float64)
+        with np.errstate(invalid="ignore", over="ignore"):
+            return (
+                np.all(np.isfinite(velocity), axis=1)
+                & np.all(np.isfinite(normal), axis=1)
+                & (np.abs(np.linalg.norm(normal, axis=1) - 1.0) <= 1e-6)
+            )
+
 
 @dataclass(frozen=True)
 class StrokeRequest:

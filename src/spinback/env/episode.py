@@ -282,11 +282,6 @@ def _scatter_flight(sub: FlightResult, rows: NDArray[np.intp], n: int) -> Flight
     return FlightResult(dt=sub.dt, **out)
 
 
-def _unit_rows(x: FloatArray) -> NDArray[np.bool_]:
-    with np.errstate(invalid="ignore", over="ignore"):
-        return np.all(np.isfinite(x), axis=1) & (np.abs(np.linalg.norm(x, axis=1) - 1.0) <= 1e-6)
-
-
 def play(tasks: TaskBatch, command: RacketCommand, params: BallParams) -> EpisodeResult:
     """Strike every ball of ``tasks`` with ``command`` and score the returns (one batched call).
 
@@ -321,8 +316,7 @@ def play(tasks: TaskBatch, command: RacketCommand, params: BallParams) -> Episod
             f"command arrays must be (N, 3), (N, 3), (N,) with N = {n}; got velocity "
             f"{velocity.shape}, normal {normal.shape}, feasible {feasible.shape}"
         )
-    well_formed = _unit_rows(normal) & np.all(np.isfinite(velocity), axis=1)
-    bad = feasible & ~well_formed
+    bad = feasible & ~command.well_formed()
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise ValueError(

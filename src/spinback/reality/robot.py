@@ -20,6 +20,7 @@ the return lands and how high it crosses the net, with the same kind of noise
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -175,12 +176,7 @@ def execute(
     xi = rng.standard_normal((n, 3))
     velocity = np.array(command.velocity, dtype=np.float64)
     normal = np.array(command.normal, dtype=np.float64)
-    with np.errstate(invalid="ignore", over="ignore"):
-        usable = (
-            np.all(np.isfinite(velocity), axis=1)
-            & np.all(np.isfinite(normal), axis=1)
-            & (np.abs(np.linalg.norm(normal, axis=1) - 1.0) <= 1e-6)
-        )
+    usable = command.well_formed()
     # Tilt every row (the draws must not depend on feasibility); unusable rows tilt a dummy.
     base = np.where(usable[:, None], normal, np.array([0.0, 0.0, 1.0]))
     tilted = tilt(base, math.radians(config.normal_error_deg), rng)
@@ -195,16 +191,7 @@ def execute(
         config.velocity_gain * velocity[rows] + config.velocity_error * speed * xi[rows]
     )
     normal[rows] = tilted[rows]
-    executed = RacketCommand(
-        velocity=velocity,
-        normal=normal,
-        alpha=command.alpha,
-        beta=command.beta,
-        feasible=command.feasible,
-        issue=command.issue,
-        planned_v=command.planned_v,
-        residual_spin=command.residual_spin,
-    )
+    executed = dataclasses.replace(command, velocity=velocity, normal=normal)
     return executed, Execution(velocity=velocity.copy(), normal=normal.copy(), timing_error=dt)
 
 

@@ -340,12 +340,7 @@ class RealWorld:
         feasible = np.asarray(command.feasible, dtype=bool)
         velocity = np.asarray(command.velocity, dtype=np.float64)
         normal = np.asarray(command.normal, dtype=np.float64)
-        with np.errstate(invalid="ignore", over="ignore"):
-            given = (
-                np.all(np.isfinite(velocity), axis=1)
-                & np.all(np.isfinite(normal), axis=1)
-                & (np.abs(np.linalg.norm(normal, axis=1) - 1.0) <= 1e-6)
-            )
+        given = command.well_formed()
         outcome = result.episode.outcome
         spin = result.spin_estimate
         has_spin = np.zeros(n, dtype=bool) if spin is None else np.all(np.isfinite(spin), axis=1)
