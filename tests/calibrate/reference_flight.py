@@ -1,58 +1,19 @@
 """Independent truth for the calibration tests: recorded flights from scipy's DOP853.
 
-Positions at arbitrary sample times through one table bounce, integrated by
-``scipy.integrate.solve_ivp`` (DOP853, rtol 1e-10) with its dense output and a contact event,
-the rebound applied with :func:`spinback.physics.table_rebound` (the contact map, tested
-against the reference vectors in tests/physics). Nothing here uses ``fly``.
+Positions at arbitrary sample times through one table bounce come from the tests' one reference
+flight, :func:`tests.physics.reference.flight_positions` (``solve_ivp`` DOP853, rtol 1e-10, and
+:func:`spinback.physics.table_rebound`; nothing here uses ``fly``).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from spinback.data import Trajectory
-from spinback.physics import BallParams, table_rebound
+from spinback.physics import BallParams
+from tests.physics.reference import flight_positions
 
-
-def _rhs(params: BallParams, w: np.ndarray):
-    def f(_t: float, y: np.ndarray) -> np.ndarray:
-        v = y[3:]
-        a = -params.k_d * np.linalg.norm(v) * v + params.k_m * np.cross(w, v)
-        a[2] -= params.g
-        return np.concatenate([v, a])
-
-    return f
-
-
-def flight_positions(p0, v0, w, params: BallParams, times) -> tuple[np.ndarray, float, np.ndarray]:
-    """Positions (K, 3) at ``times`` (s from the start), and the contact time and position."""
-    times = np.asarray(times, dtype=float)
-    w = np.asarray(w, dtype=float)
-
-    def contact(_t, s):
-        return s[2] - params.r
-
-    contact.terminal = True
-    contact.direction = -1.0
-    t_end = float(times[-1]) + 0.01
-    y0 = np.concatenate([p0, v0]).astype(float)
-    kw = {"method": "DOP853", "rtol": 1e-10, "atol": 1e-12, "dense_output": True}
-    first = solve_ivp(_rhs(params, w), (0.0, t_end), y0, events=[contact], **kw)
-    out = np.empty((times.size, 3))
-    if not first.t_events[0].size:
-        return first.sol(times)[:3].T, np.inf, np.full(3, np.nan)
-    t_b = float(first.t_events[0][0])
-    s_b = first.y_events[0][0]
-    before = times <= t_b
-    if before.any():
-        out[before] = first.sol(times[before])[:3].T
-    if not before.all():
-        v_out, w_out = table_rebound(s_b[3:], w, params)
-        y1 = np.concatenate([s_b[:3], v_out])
-        second = solve_ivp(_rhs(params, w_out), (t_b, t_end), y1, **kw)
-        out[~before] = second.sol(times[~before])[:3].T
-    return out, t_b, s_b[:3]
+__all__ = ["flight_positions", "synthetic_recordings"]
 
 
 def synthetic_recordings(

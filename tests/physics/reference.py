@@ -1,4 +1,9 @@
-"""An independent high-accuracy flight (scipy DOP853, rtol 1e-10) for tests to compare against."""
+"""An independent high-accuracy flight (scipy DOP853, rtol 1e-10) for tests to compare against.
+
+Free flight by ``scipy.integrate.solve_ivp`` (DOP853, with its dense output and a table-contact
+event), the table rebound by :func:`spinback.physics.table_rebound` (the contact map, tested
+against the reference vectors). Nothing here uses ``fly``. Spin is constant in flight.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +11,10 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from spinback.physics import BallParams, table_rebound
+
+__all__ = ["flight_positions", "fly_reference"]
+
+_SOLVER = {"method": "DOP853", "rtol": 1e-10, "atol": 1e-12, "dense_output": True}
 
 
 def _rhs(params: BallParams, w: np.ndarray):
@@ -24,6 +33,27 @@ def _event(fn, direction: float):
     return fn
 
 
+def _free_flight(p, v, w, params: BallParams, t_span: tuple[float, float], event=None):
+    """The free flight from (p, v) at t_span[0] with spin w, to t_span[1] or a terminal event."""
+    y0 = np.concatenate([p, v]).astype(float)
+    events = None if event is None else [event]
+    return solve_ivp(_rhs(params, w), t_span, y0, events=events, **_SOLVER)
+
+
+def _to_table(p0, v0, w, params: BallParams, t_end: float):
+    """The flight from t = 0 to its first table contact (centre at z = r, descending).
+
+    Returns:
+        (solution, contact time, state (6,) at contact); time and state are None if the ball
+        does not reach the table by ``t_end``.
+    """
+    contact = _event(lambda _t, s: s[2] - params.r, -1.0)
+    sol = _free_flight(p0, v0, w, params, (0.0, t_end), contact)
+    if not sol.t_events[0].size:
+        return sol, None, None
+    return sol, sol.t_events[0][0], sol.y_events[0][0]
+
+
 def fly_reference(
     p0,
     v0,
@@ -37,37 +67,35 @@ def fly_reference(
     """Fly one ball: to the first table-plane contact (bounce=False), or bouncing once on the
     table and on to the plane y = y_stop (bounce=True). Returns times and states of the events."""
     w = np.asarray(w, dtype=float)
-    y = np.concatenate([p0, v0]).astype(float)
-    r = params.r
-    table = _event(lambda _t, s: s[2] - r, -1.0)
-    out: dict = {}
-    t0 = 0.0
-    sol = solve_ivp(
-        _rhs(params, w), (0.0, t_max), y, method="DOP853", rtol=1e-10, atol=1e-12, events=[table]
-    )
-    assert sol.t_events[0].size, "reference ball never reached the table"
-    t_b, s_b = sol.t_events[0][0], sol.y_events[0][0]
-    out["contact_t"], out["contact_p"], out["contact_v"] = t_b, s_b[:3], s_b[3:]
+    _, t_b, s_b = _to_table(p0, v0, w, params, t_max)
+    assert t_b is not None, "reference ball never reached the table"
+    out: dict = {"contact_t": t_b, "contact_p": s_b[:3], "contact_v": s_b[3:]}
     if not bounce:
         return out
     v_out, w_out = table_rebound(s_b[3:], w, params)
-    t0 = t_b
     plane = _event(lambda _t, s: s[1] - y_stop, 1.0)
-    sol = solve_ivp(
-        _rhs(params, w_out),
-        (t0, t0 + t_max),
-        np.concatenate([s_b[:3], v_out]),
-        method="DOP853",
-        rtol=1e-10,
-        atol=1e-12,
-        events=[plane],
-    )
+    sol = _free_flight(s_b[:3], v_out, w_out, params, (t_b, t_b + t_max), plane)
     assert sol.t_events[0].size, "reference ball never reached the stop plane"
     s_h = sol.y_events[0][0]
-    out["hit_t"], out["hit_p"], out["hit_v"], out["hit_w"] = (
-        sol.t_events[0][0],
-        s_h[:3],
-        s_h[3:],
-        w_out,
-    )
+    out.update(hit_t=sol.t_events[0][0], hit_p=s_h[:3], hit_v=s_h[3:], hit_w=w_out)
     return out
+
+
+def flight_positions(p0, v0, w, params: BallParams, times) -> tuple[np.ndarray, float, np.ndarray]:
+    """Positions (K, 3) at ``times`` (s from the start) through one table bounce, and the
+    contact time and position (inf and NaN if the ball does not reach the table)."""
+    times = np.asarray(times, dtype=float)
+    w = np.asarray(w, dtype=float)
+    t_end = float(times[-1]) + 0.01
+    first, t_b, s_b = _to_table(p0, v0, w, params, t_end)
+    if t_b is None:
+        return first.sol(times)[:3].T, np.inf, np.full(3, np.nan)
+    out = np.empty((times.size, 3))
+    before = times <= t_b
+    if before.any():
+        out[before] = first.sol(times[before])[:3].T
+    if not before.all():
+        v_out, w_out = table_rebound(s_b[3:], w, params)
+        second = _free_flight(s_b[:3], v_out, w_out, params, (t_b, t_end))
+        out[~before] = second.sol(times[~before])[:3].T
+    return out, float(t_b), s_b[:3]
