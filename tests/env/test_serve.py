@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 
 from spinback.env.serve import (
+    ServeBatch,
     ServeConfig,
     ServeIssue,
     replay_serves,
     sample_serves,
     serve_issues,
 )
-from spinback.physics import BallParams, FlightStatus, Table, fly
+from spinback.physics import BallParams, FlightResult, FlightStatus, Table, fly
 from tests.physics.reference import fly_reference
 
 PARAMS = BallParams()
@@ -25,12 +26,17 @@ def serves():
     return sample_serves(400, 300.0, np.random.default_rng(1), PARAMS)
 
 
-def test_every_serve_valid(serves) -> None:
-    """Re-fly every serve with a 4x finer step and check the validity rules directly."""
-    assert len(serves) == 400
-    fl = fly(serves.p0, serves.v0, serves.w0, PARAMS, dt=0.002, y_stop=CFG.y_hit, y_direction=1)
+def assert_valid_serves(
+    serves: ServeBatch, params: BallParams, config: ServeConfig
+) -> FlightResult:
+    """Re-fly the serves with a 4x finer step and check the validity rules directly.
+
+    Also used by the serving robot's tests (tests/reality). Returns the re-flown flights (to
+    the hitting plane) for further checks.
+    """
+    fl = fly(serves.p0, serves.v0, serves.w0, params, dt=0.002, y_stop=config.y_hit, y_direction=1)
     assert np.all(fl.status == FlightStatus.PLANE)
-    assert np.all(fl.net_crossed) and np.all(fl.net_p[:, 2] >= TABLE.net_height + PARAMS.r)
+    assert np.all(fl.net_crossed) and np.all(fl.net_p[:, 2] >= TABLE.net_height + params.r)
     assert np.all(fl.n_bounces == 1)
     b = fl.bounce_p
     assert np.all((b[:, 1] > 0) & (b[:, 1] <= TABLE.half_length))
@@ -38,14 +44,23 @@ def test_every_serve_valid(serves) -> None:
     # Reach (1 mm slack for the step change), and Table 1's velocity box.
     assert np.all((fl.p[:, 2] >= 0.05 - 1e-3) & (fl.p[:, 2] <= 0.6 + 1e-3))
     assert np.all(np.abs(fl.p[:, 0]) <= 0.9 + 1e-3)
-    assert np.all(serves.v0 >= np.array(CFG.v_min)) and np.all(serves.v0 <= np.array(CFG.v_max))
+    assert np.all(serves.v0 >= np.array(config.v_min))
+    assert np.all(serves.v0 <= np.array(config.v_max))
+    # The recorded truth is that flight's (RK4 8 ms vs 2 ms: well under a millimetre).
+    np.testing.assert_allclose(serves.hit.p, fl.p, atol=2e-3)
+    return fl
+
+
+def test_every_serve_valid(serves) -> None:
+    """Every drawn serve passes the validity rules, within the generator's own ranges."""
+    assert len(serves) == 400
+    fl = assert_valid_serves(serves, PARAMS, CFG)
     # The generator's own ranges.
     assert np.all((serves.v0[:, 1] >= 4.0) & (serves.v0[:, 1] <= 9.0))
     lo, hi = np.array(CFG.launch_low), np.array(CFG.launch_high)
     assert np.all((serves.p0 >= lo) & (serves.p0 <= hi))
     assert np.all(np.abs(serves.w0) <= 300.0) and np.abs(serves.w0).max() > 250.0
-    # The recorded truth is that flight's (RK4 8 ms vs 2 ms: well under a millimetre).
-    np.testing.assert_allclose(serves.hit.p, fl.p, atol=2e-3)
+    # The rest of the recorded truth is that flight's too.
     np.testing.assert_allclose(serves.hit.v, fl.v, atol=2e-2)
     np.testing.assert_allclose(serves.hit.w, fl.w, atol=0.5)
     np.testing.assert_allclose(serves.bounce_p, fl.bounce_p, atol=1e-3)

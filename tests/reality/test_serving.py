@@ -10,7 +10,6 @@ import pytest
 
 from spinback.data import fixture_path, read_deepmind_states
 from spinback.env.serve import replay_serves
-from spinback.physics import FlightStatus, Table, fly
 from spinback.reality import (
     BACKSPIN,
     DEEPMIND_RALLIES,
@@ -24,26 +23,9 @@ from spinback.reality import (
     serve_balls,
     tilt,
 )
+from tests.env.test_serve import assert_valid_serves
 
-TABLE = Table()
 LAUNCH = ServingConfig().launch
-
-
-def _assert_valid(serves) -> None:
-    """Re-fly the serves with a 4x finer step and check the environment's rules directly."""
-    fl = fly(
-        serves.p0, serves.v0, serves.w0, REALITY_BALL, dt=0.002, y_stop=LAUNCH.y_hit, y_direction=1
-    )
-    assert np.all(fl.status == FlightStatus.PLANE)
-    assert np.all(fl.net_crossed) and np.all(fl.net_p[:, 2] >= TABLE.net_height + REALITY_BALL.r)
-    assert np.all(fl.n_bounces == 1)
-    b = fl.bounce_p
-    assert np.all((b[:, 1] > 0) & (b[:, 1] <= TABLE.half_length))
-    assert np.all(np.abs(b[:, 0]) <= TABLE.half_width)
-    assert np.all((fl.p[:, 2] >= 0.05 - 1e-3) & (fl.p[:, 2] <= 0.6 + 1e-3))
-    assert np.all(np.abs(fl.p[:, 0]) <= 0.9 + 1e-3)
-    assert np.all(serves.v0 >= np.array(LAUNCH.v_min)) and np.all(serves.v0 <= LAUNCH.v_max)
-    np.testing.assert_allclose(serves.hit.p, fl.p, atol=2e-3)
 
 
 def test_draw_spins_statistics() -> None:
@@ -91,7 +73,7 @@ def test_preset_serves_valid_with_their_spin(mode, check) -> None:
     n = 300
     serves, kind = serve_balls(n, ServingConfig(mode=mode), np.random.default_rng(2), REALITY_BALL)
     assert len(serves) == n and np.all(kind == mode)
-    _assert_valid(serves)
+    assert_valid_serves(serves, REALITY_BALL, LAUNCH)
     w = serves.w0
     # Axis scatter is 15° RMS (Rayleigh): even 4σ (42°) keeps the dominant axis.
     assert np.all(check(w))
@@ -105,7 +87,7 @@ def test_sidespin_both_ways_and_mixed_mix() -> None:
     serves, kind = serve_balls(
         300, ServingConfig(mode="mixed"), np.random.default_rng(4), REALITY_BALL
     )
-    _assert_valid(serves)
+    assert_valid_serves(serves, REALITY_BALL, LAUNCH)
     names, counts = np.unique(kind, return_counts=True)
     assert set(names) == {"topspin", "backspin", "sidespin"}
     # Equal weights: each count is Binomial(300, 1/3), sd 8.2.
@@ -144,7 +126,7 @@ def test_deepmind_replay_mirrors_real_states() -> None:
     )
     assert np.all(kind == "deepmind")
     assert len(np.unique(serves.index)) == 50  # without replacement while the pool lasts
-    _assert_valid(serves)
+    assert_valid_serves(serves, REALITY_BALL, LAUNCH)
     # Real spin: mostly topspin (ω_x < 0 for a ball toward +y).
     assert np.mean(pool.w0[:, 0] < 0) > 0.6
 
