@@ -290,9 +290,18 @@ def _fly_command(hit, v0, w0, cmd, params, dt=0.008):  # type: ignore[no-untyped
     return fly(hit, v1, w1, params, dt=dt, stop_on_table=True), v1, w1
 
 
-def test_episode_parabolic_stroke(vectors: dict) -> None:
+@pytest.mark.parametrize(
+    ("plan", "options", "tol"),
+    [
+        ("parabolic_plan", {"planner": "parabolic"}, ALG_TOL),
+        ("shooting_plan", {"dt": FINE_DT, "tol": 1e-10}, 1e-5),
+    ],
+    ids=["parabolic", "shooting"],
+)
+def test_episode_stroke(vectors: dict, plan: str, options: dict, tol: float) -> None:
+    """The reference plans; the shooting plan flies with the spin its own command leaves."""
     ep = vectors["episode"][0]
-    hit, ref = ep["hit"], ep["parabolic_plan"]
+    hit, ref = ep["hit"], ep[plan]
     cmd = plan_stroke(
         hit["p"],
         hit["v"],
@@ -300,7 +309,7 @@ def test_episode_parabolic_stroke(vectors: dict) -> None:
         ep["target"]["p_d"][:2],
         ep["target"]["z_n"],
         BallParams(),
-        planner="parabolic",
+        **options,
     )
     assert cmd.feasible[0]
     for got, key in (
@@ -309,34 +318,7 @@ def test_episode_parabolic_stroke(vectors: dict) -> None:
         (cmd.velocity, "V_R"),
         (cmd.residual_spin, "w1"),
     ):
-        np.testing.assert_allclose(got[0], ref[key], atol=ALG_TOL, err_msg=key)
-    res, _, _ = _fly_command(hit["p"], hit["v"], hit["w"], cmd, BallParams(), dt=FINE_DT)
-    np.testing.assert_allclose(res.p[0], ref["landing_p"], atol=ODE_TOL)
-    assert res.net_p[0, 2] == pytest.approx(ref["net_z"], abs=ODE_TOL)
-
-
-def test_episode_shooting_stroke(vectors: dict) -> None:
-    """The reference shooting plan flies with the spin its own racket command leaves."""
-    ep = vectors["episode"][0]
-    hit, ref = ep["hit"], ep["shooting_plan"]
-    cmd = plan_stroke(
-        hit["p"],
-        hit["v"],
-        hit["w"],
-        ep["target"]["p_d"][:2],
-        ep["target"]["z_n"],
-        BallParams(),
-        dt=FINE_DT,
-        tol=1e-10,
-    )
-    assert cmd.feasible[0]
-    for got, key in (
-        (cmd.planned_v, "v1"),
-        (cmd.normal, "n"),
-        (cmd.velocity, "V_R"),
-        (cmd.residual_spin, "w1"),
-    ):
-        np.testing.assert_allclose(got[0], ref[key], atol=1e-5, err_msg=key)
+        np.testing.assert_allclose(got[0], ref[key], atol=tol, err_msg=key)
     res, _, _ = _fly_command(hit["p"], hit["v"], hit["w"], cmd, BallParams(), dt=FINE_DT)
     np.testing.assert_allclose(res.p[0], ref["landing_p"], atol=ODE_TOL)
     assert res.net_p[0, 2] == pytest.approx(ref["net_z"], abs=ODE_TOL)
