@@ -7,7 +7,7 @@ and of spin-estimation errors (Figs. 6, 9).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -71,6 +71,21 @@ def _by_group(results: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Mappi
 def _policies(results: Sequence[Mapping[str, Any]]) -> list[str]:
     present = {r["policy"] for r in results}
     return [p for p in _POLICY_ORDER if p in present] + sorted(present - set(_POLICY_ORDER))
+
+
+def _policy_table(
+    groups: Mapping[str, Mapping[str, Mapping[str, Any]]],
+    policies: Sequence[str],
+    key: str,
+    cell: Callable[[Any], str],
+) -> list[str]:
+    """A group × policy markdown table of one results field: ``cell(value)``, "—" if absent."""
+    lines = ["| group | " + " | ".join(policies) + " |", "|---|" + "---|" * len(policies)]
+    for g, by in groups.items():
+        values = [by.get(p, {}).get(key) for p in policies]
+        cells = ["—" if value is None else cell(value) for value in values]
+        lines.append(f"| {g} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def markdown_report(
@@ -141,28 +156,12 @@ def markdown_report(
         "noisy ≈ 42 / – / 54 (Fig. 9). The traditional method's 'error' is its constant "
         "spin minus the truth.",
         "",
-        "| group | " + " | ".join(policies) + " |",
-        "|---|" + "---|" * len(policies),
     ]
-    for g, by in groups.items():
-        cells = []
-        for p in policies:
-            spin = by.get(p, {}).get("spin_error_std_rad_s")
-            cells.append("—" if spin is None else " / ".join(f"{v:.0f}" for v in spin))
-        lines.append(f"| {g} | " + " | ".join(cells) + " |")
-    lines += [
-        "",
-        "## Failures (count of net / long / wide / short / no-hit)",
-        "",
-        "| group | " + " | ".join(policies) + " |",
-        "|---|" + "---|" * len(policies),
-    ]
-    for g, by in groups.items():
-        cells = []
-        for p in policies:
-            f = by.get(p, {}).get("failures")
-            cells.append("—" if f is None else " / ".join(str(f[k]) for k in f))
-        lines.append(f"| {g} | " + " | ".join(cells) + " |")
+    lines += _policy_table(
+        groups, policies, "spin_error_std_rad_s", lambda spin: " / ".join(f"{v:.0f}" for v in spin)
+    )
+    lines += ["", "## Failures (count of net / long / wide / short / no-hit)", ""]
+    lines += _policy_table(groups, policies, "failures", lambda f: " / ".join(str(f[k]) for k in f))
     lines += ["", "## Figures", ""]
     lines += [f"![{Path(f).stem}]({f})" for f in figures]
     lines += ["", "## How this run was made", ""]
