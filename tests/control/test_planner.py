@@ -41,14 +41,20 @@ def _landing(p, v, w, params, dt=0.008, table=None):  # type: ignore[no-untyped-
 # --------------------------------------------------------------------------------------------
 
 
-def test_shoot_two_unknowns_vacuum_matches_closed_form() -> None:
-    """Without drag and Magnus, the answer is ballistic: t = Δy/v_y, v_x = Δx/t, z(t) = r."""
-    rng = np.random.default_rng(0)
-    n = 50
+def _launch_and_target(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Serve-like shots: start points in the launch box, targets in the aim box of §4."""
     p = np.column_stack(
         [rng.uniform(-0.6, 0.6, n), rng.uniform(-1.6, -1.37, n), rng.uniform(0.1, 0.4, n)]
     )
     target = np.column_stack([rng.uniform(-0.6, 0.6, n), rng.uniform(0.35, 1.15, n)])
+    return p, target
+
+
+def test_shoot_two_unknowns_vacuum_matches_closed_form() -> None:
+    """Without drag and Magnus, the answer is ballistic: t = Δy/v_y, v_x = Δx/t, z(t) = r."""
+    rng = np.random.default_rng(0)
+    n = 50
+    p, target = _launch_and_target(rng, n)
     v_y = rng.uniform(4.0, 9.0, n)
     guess = np.column_stack([np.zeros(n), v_y, np.ones(n)])
     shot = shoot(p, guess, np.zeros((n, 3)), target, VACUUM, tol=1e-10)
@@ -70,10 +76,7 @@ def test_shoot_full_physics_reaches_tight_tolerance() -> None:
     """With drag + Magnus (serve-like shots), the returned v re-flies onto the target to 1e-9 m."""
     rng = np.random.default_rng(1)
     n = 200
-    p = np.column_stack(
-        [rng.uniform(-0.6, 0.6, n), rng.uniform(-1.6, -1.37, n), rng.uniform(0.1, 0.4, n)]
-    )
-    target = np.column_stack([rng.uniform(-0.6, 0.6, n), rng.uniform(0.35, 1.15, n)])
+    p, target = _launch_and_target(rng, n)
     w = rng.uniform(-100, 100, (n, 3))
     guess = np.column_stack([np.zeros(n), rng.uniform(4.0, 9.0, n), np.zeros(n)])
     shot = shoot(p, guess, w, target, BallParams(), tol=1e-9)
