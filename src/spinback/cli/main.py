@@ -36,6 +36,9 @@ app.command("predict")(predict.main)
 from spinback.cli import validate  # noqa: E402
 
 app.command("validate")(validate.main)
+from spinback.cli import train  # noqa: E402
+
+app.command("train")(train.main)
 
 
 def main() -> None:  # pragma: no cover - console entry point

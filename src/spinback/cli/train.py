@@ -1,0 +1,84 @@
+"""``spinback train``: pre-train the encoder and train the agent of one group (resumable)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from spinback.cli._common import console, load_params
+
+
+def main(
+    out: Annotated[Path, typer.Option(help="Run folder (re-run the command on it to resume).")],
+    group: Annotated[str, typer.Option(help="Group W-nx-ny-nz, e.g. 100-1-1-3.")] = "100-0-0-0",
+    episodes: Annotated[int, typer.Option(min=1, help="Training episodes of the agent.")] = 50_000,
+    seed: Annotated[int, typer.Option(min=0, help="Run seed (all randomness).")] = 0,
+    params: Annotated[
+        Path | None, typer.Option(help="BallParams JSON (from spinback calibrate).")
+    ] = None,
+    config: Annotated[
+        Path | None,
+        typer.Option(help="TrainConfig JSON of further hyperparameters (any subset of fields)."),
+    ] = None,
+) -> None:
+    """Train the DRL policy of one group; evaluate it with `evaluate --policy drl --checkpoint`."""
+    from spinback.learning.config import TrainConfig  # torch stays out of `spinback --help`
+    from spinback.learning.train import train
+
+    ball = load_params(params)
+    try:
+        base: dict[str, Any] = json.loads(config.read_text()) if config is not None else {}
+        cfg = TrainConfig.from_dict({**base, "group": group, "episodes": episodes, "seed": seed})
+    except (OSError, ValueError) as exc:
+        raise typer.BadParameter(str(exc)) from exc
+
+    columns = (
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[info]}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=console, transient=False) as bar:
+        tasks: dict[str, Any] = {}
+
+        def progress(phase: str, done: int, total: int, info: dict[str, float]) -> None:
+            if phase not in tasks:
+                label = "encoder steps" if phase == "encoder" else "episodes"
+                tasks[phase] = bar.add_task(label, total=total, info="")
+            text = ""
+            if "moving_reward" in info:
+                text = (
+                    f"moving reward {info['moving_reward']:+.3f}  "
+                    f"success {100 * info['moving_success']:.1f}%"
+                )
+            bar.update(tasks[phase], completed=done, info=text)
+
+        try:
+            result = train(cfg, out, params=ball, progress=progress)
+        except ValueError as exc:
+            raise typer.BadParameter(str(exc)) from exc
+
+    enc = result.encoder
+    console.print(
+        f"trained {result.episodes} episodes of {cfg.group} in {result.wall_s['total']:.0f} s; "
+        f"moving reward {result.moving_reward:+.3f}, success {100 * result.moving_success:.1f}%"
+    )
+    console.print(
+        f"encoder (held out): hit position error mean {100 * enc['position_mean']:.1f} cm, "
+        f"p95 {100 * enc['position_p95']:.1f} cm; velocity mean {enc['velocity_mean']:.3f} m/s, "
+        f"p95 {enc['velocity_p95']:.3f} m/s"
+    )
+    counts = result.parameters
+    console.print(
+        f"parameters: LSTM {counts['lstm']} + actor {counts['actor']} + critics "
+        f"{counts['critics']} = {counts['lstm_actor_critics']} (paper 22,981); "
+        f"with the encoder head {counts['total']}"
+    )
+    console.print(
+        f"run folder: {out}  (evaluate: spinback evaluate --policy drl --checkpoint {out})"
+    )

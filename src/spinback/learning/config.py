@@ -1,0 +1,239 @@
+"""The learner's hyperparameters: one frozen dataclass, saved as JSON beside every run.
+
+Every field carries its own docstring (the string right below it). :meth:`TrainConfig.to_dict`
+and :meth:`TrainConfig.from_dict` round-trip through plain JSON; loading rejects unknown keys
+and bad values with a ``ValueError`` that names the field. No pickle anywhere.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from spinback.env.groups import parse_group
+from spinback.physics._io import atomic_write_text
+
+__all__ = ["TrainConfig"]
+
+_PLANNERS = ("aerodynamic", "parabolic")
+_SOLVERS = ("minnorm", "quadratic")
+_TARGET_MODES = ("fixed", "random")
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+def _checked_type(name: str, value: Any, default: Any) -> Any:
+    """``value`` with the type of the field's default (ints accepted for floats, lists for
+    tuples), or a ValueError naming the field."""
+    if isinstance(default, tuple):
+        if isinstance(value, tuple | list) and all(_is_number(v) for v in value):
+            return tuple(value)
+        raise ValueError(f"TrainConfig.{name} must be a list of numbers, got {value!r}")
+    if isinstance(default, float) and _is_number(value):
+        if not math.isfinite(value):
+            raise ValueError(f"TrainConfig.{name} must be finite, got {value!r}")
+        return float(value)
+    if isinstance(default, int) and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if isinstance(default, str) and isinstance(value, str):
+        return value
+    raise ValueError(f"TrainConfig.{name} must be a {type(default).__name__}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that decides a training run's numbers (with the seed and the ball params).
+
+    Defaults train one group in about two minutes on two CPU cores (see the issue's speed
+    target); the architecture fields default to the paper's (LSTM state 50, three dense layers
+    per network, Adam 1e-3 with betas 0.9/0.999).
+    """
+
+    # ---------------------------------------------------------------- task -------------------
+    group: str = "100-0-0-0"
+    """Group ``W-nx-ny-nz``: serve spin range W rad/s and uniform position noise ±n mm."""
+    target_mode: str = "fixed"
+    """``"fixed"``: every return aims at the env's fixed target (x, y) = (0, −0.8) m and net
+    height 0.30 m (as :class:`~spinback.env.TaskConfig`'s default, which ``evaluate`` uses);
+    ``"random"``: per-ball targets of physics.md §4. The actor does not see the target, so the
+    parabolic planner's drag-absorbing relative spin is only learnable for a fixed target."""
+    seed: int = 0
+    """Run seed: every random number (data, initial weights, exploration, replay sampling)
+    comes from ``numpy.random.SeedSequence(seed)`` through its own spawned stream."""
+    episodes: int = 50_000
+    """Training episodes of the agent (exact: the last batch is cut to fit)."""
+    planner: str = "aerodynamic"
+    """Deploy function's planner: ``"aerodynamic"`` (drag + Magnus; the actor's spin is then a
+    spin estimate) or ``"parabolic"`` (the paper's drag-free plan; the relative spin also
+    absorbs the drag)."""
+    solver: str = "minnorm"
+    """Inverse racket solver: ``"minnorm"`` (vector form) or ``"quadratic"`` (the paper's)."""
+
+    # ---------------------------------------------------------------- encoder ----------------
+    lstm_hidden: int = 50
+    """LSTM state size; the agent's state (paper: 50)."""
+    head_hidden: tuple[int, ...] = (64, 64)
+    """Widths of the encoder's prediction head (LSTM state → hitting-plane x, z, v, t)."""
+    encoder_samples: int = 40_000
+    """Pre-training balls drawn from the group's environment (same noise as the agent's)."""
+    encoder_holdout: int = 2_000
+    """Further balls, never trained on, on which the encoder's error is reported."""
+    encoder_steps: int = 4_000
+    """Adam steps of the joint LSTM + head pre-training (measured on 100-0-0-0: 2,000 steps of
+    512 → 3.6 cm mean hit-position error; 4,000 of 256 → 3.2 cm in half the time)."""
+    encoder_head_steps: int = 4_000
+    """Further Adam steps of the head alone on the frozen LSTM's states (cheap: no LSTM)."""
+    encoder_batch: int = 256
+    """Minibatch size of the pre-training (an LSTM step at 256 costs a third of one at 512)."""
+    encoder_lr: float = 1e-2
+    """Peak learning rate of the pre-training's one-cycle schedule (Adam)."""
+
+    # ---------------------------------------------------------------- agent ------------------
+    actor_hidden: tuple[int, ...] = (64, 64)
+    """Actor widths: state 50 → 64 → 64 → 3 relative spin (three dense layers)."""
+    critic_hidden: tuple[int, ...] = (32, 32)
+    """Each critic's widths: (state 50 + action 3) → 32 → 32 → 1 (three dense layers)."""
+    lr: float = 1e-3
+    """Adam learning rate of actor and critics (paper: 0.001)."""
+    betas: tuple[float, float] = (0.9, 0.999)
+    """Adam moment coefficients (paper: 0.9, 0.999)."""
+    spin_bound_factor: float = 2.0
+    """The actor's spin is ``tanh(·) × spin_bound_factor × W`` per axis (rad/s): the table
+    bounce adds up to ~100 rad/s of topspin, so the hitting-plane spin exceeds W."""
+    episodes_per_batch: int = 500
+    """Episodes simulated together (one ``sample_tasks`` → ``play`` call) between updates."""
+    updates_per_batch: int = 200
+    """Gradient steps of the critics after each batch of episodes."""
+    batch_size: int = 256
+    """Replay minibatch size."""
+    buffer_size: int = 50_000
+    """Replay capacity, episodes (oldest overwritten first)."""
+    policy_delay: int = 2
+    """One actor step per this many critic steps (TD3's delayed policy update)."""
+    exploration_noise: float = 0.1
+    """Std of the Gaussian noise added to the actor's tanh output (units of the bound)."""
+    exploration_noise_final: float = 0.02
+    """Exploration std at the last episode (linear decay from ``exploration_noise``)."""
+    warmup_episodes: int = 2_000
+    """First episodes act uniformly at random in the spin box (fills the replay buffer)."""
+
+    # ---------------------------------------------------------------- logging ----------------
+    log_window: int = 1_000
+    """Episodes in the moving reward (mean reward of the most recent episodes)."""
+    checkpoint_every: int = 10_000
+    """Episodes between checkpoints (and one at the end)."""
+    torch_threads: int = 1
+    """Threads torch may use while training (set for the run, restored after). One: on two
+    shared cores a second thread gains little (LSTM step 6.9 → 5.0 ms) and its spin-waiting
+    slows everything down when the other core is busy; the numba flights use their own."""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            object.__setattr__(
+                self, f.name, _checked_type(f.name, getattr(self, f.name), f.default)
+            )
+        parse_group(self.group)  # raises ValueError naming a bad group
+        for name, allowed in (
+            ("target_mode", _TARGET_MODES),
+            ("planner", _PLANNERS),
+            ("solver", _SOLVERS),
+        ):
+            if getattr(self, name) not in allowed:
+                raise ValueError(
+                    f"TrainConfig.{name} must be one of {allowed}, got {getattr(self, name)!r}"
+                )
+        if self.seed < 0:
+            raise ValueError(f"TrainConfig.seed must be non-negative, got {self.seed!r}")
+        for name in (
+            "episodes",
+            "lstm_hidden",
+            "encoder_samples",
+            "encoder_holdout",
+            "encoder_batch",
+            "episodes_per_batch",
+            "batch_size",
+            "buffer_size",
+            "policy_delay",
+            "log_window",
+            "checkpoint_every",
+            "torch_threads",
+        ):
+            if getattr(self, name) < 1:
+                raise ValueError(
+                    f"TrainConfig.{name} must be at least 1, got {getattr(self, name)!r}"
+                )
+        for name in ("encoder_steps", "encoder_head_steps", "updates_per_batch", "warmup_episodes"):
+            if getattr(self, name) < 0:
+                raise ValueError(
+                    f"TrainConfig.{name} must be non-negative, got {getattr(self, name)!r}"
+                )
+        for name in ("head_hidden", "actor_hidden", "critic_hidden"):
+            widths = getattr(self, name)
+            if len(widths) < 1 or not all(isinstance(w, int) and w >= 1 for w in widths):
+                raise ValueError(
+                    f"TrainConfig.{name} must be one or more positive integers, got {widths!r}"
+                )
+        for name in ("encoder_lr", "lr", "spin_bound_factor"):
+            if getattr(self, name) <= 0:
+                raise ValueError(
+                    f"TrainConfig.{name} must be positive, got {getattr(self, name)!r}"
+                )
+        if len(self.betas) != 2 or not all(0.0 <= b < 1.0 for b in self.betas):
+            raise ValueError(f"TrainConfig.betas must be two numbers in [0, 1), got {self.betas!r}")
+        for name in ("exploration_noise", "exploration_noise_final"):
+            if getattr(self, name) < 0:
+                raise ValueError(
+                    f"TrainConfig.{name} must be non-negative, got {getattr(self, name)!r}"
+                )
+
+    @property
+    def spin_range(self) -> float:
+        """W, rad/s: the group's serve spin range."""
+        return parse_group(self.group).spin_range
+
+    @property
+    def spin_bound(self) -> float:
+        """rad/s per axis: the largest spin the actor can output (at least 1 rad/s)."""
+        return self.spin_bound_factor * max(self.spin_range, 1.0 / self.spin_bound_factor)
+
+    def replace(self, **changes: Any) -> TrainConfig:
+        """A copy with some fields changed (validated like the original)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a JSON-ready dict (tuples become lists)."""
+        return {
+            f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
+            for f in dataclasses.fields(self)
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        """Build from a dict, rejecting unknown keys; missing keys keep their defaults."""
+        if not isinstance(data, dict):
+            raise ValueError(f"TrainConfig data must be a JSON object, got {type(data).__name__}")
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown TrainConfig field(s): {', '.join(unknown)}")
+        return cls(**data)
+
+    def save(self, path: str | Path) -> None:
+        """Write the config as indented JSON (atomically)."""
+        atomic_write_text(Path(path), json.dumps(self.to_dict(), indent=2) + "\n")
+
+    @classmethod
+    def load(cls, path: str | Path) -> TrainConfig:
+        """Read a config written by :meth:`save` (validated)."""
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path} is not valid JSON: {exc}") from exc
+        return cls.from_dict(data)

@@ -1,0 +1,293 @@
+"""The trajectory encoder: an LSTM over the observed positions, pre-trained to predict the ball
+at the hitting plane (§III-B of the paper).
+
+The LSTM (3 → 50) reads the K = 20 observed positions; its final hidden state h (50-d) is the
+agent's state. A dense head maps h to the hitting-plane state: x, z (y is the plane), velocity
+and time since the serve. Pre-training is supervised regression on balls of the group being
+trained (same noise) against their true :class:`~spinback.control.types.HitState`; its spin is
+never used (the paper learns spin only from rewards).
+
+Input normalisation lives in one place, :func:`normalise_positions`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from numpy.typing import ArrayLike, NDArray
+from torch import nn
+
+from spinback.control.types import HitState
+from spinback.learning.nets import mlp
+
+__all__ = [
+    "POSITION_REFERENCE",
+    "POSITION_SCALE",
+    "VELOCITY_SCALE",
+    "EncoderErrors",
+    "TrajectoryEncoder",
+    "encoder_errors",
+    "fill_dropped",
+    "hit_targets",
+    "normalise_positions",
+    "pretrain_encoder",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: m, a fixed point near the serving end (world frame): positions are taken relative to it.
+POSITION_REFERENCE = np.array([0.0, -1.0, 0.25])
+#: m, divides the first position so that each coordinate is O(1) over the launch region.
+POSITION_SCALE = np.array([0.5, 0.5, 0.25])
+#: m/s, divides the frame-to-frame velocities so that each is O(1) over the serves.
+VELOCITY_SCALE = np.array([2.0, 6.0, 2.0])
+
+#: Columns of the head's output: hitting-plane x, z (m), v (m/s), t (s).
+_TARGETS = ("x", "z", "vx", "vy", "vz", "t")
+
+
+def fill_dropped(positions: ArrayLike) -> FloatArray:
+    """Replace dropped frames (NaN rows) by linear interpolation in time between valid frames.
+
+    Frames before the first or after the last valid one are extrapolated along the line through
+    the two nearest valid frames.
+
+    Args:
+        positions: (N, K, 3) m; a row with any NaN counts as dropped.
+
+    Returns:
+        (N, K, 3) m, finite.
+
+    Raises:
+        ValueError: bad shape, an infinite value, or a ball with fewer than two valid frames.
+    """
+    pos = np.array(positions, dtype=np.float64)
+    if pos.ndim != 3 or pos.shape[2] != 3:
+        raise ValueError(f"positions must be (N, K, 3), got shape {pos.shape}")
+    if np.isinf(pos).any():
+        raise ValueError("positions must not contain inf")
+    valid = ~np.isnan(pos).any(axis=2)
+    if valid.all():
+        return pos
+    n, k, _ = pos.shape
+    n_valid = valid.sum(axis=1)
+    if (n_valid < 2).any():
+        i = int(np.flatnonzero(n_valid < 2)[0])
+        raise ValueError(f"ball {i} has {int(n_valid[i])} valid frame(s); at least 2 are needed")
+    idx = np.broadcast_to(np.arange(k), (n, k))
+    prev = np.maximum.accumulate(np.where(valid, idx, -1), axis=1)
+    nxt = np.minimum.accumulate(np.where(valid, idx, k)[:, ::-1], axis=1)[:, ::-1]
+    # Sorted valid frame indices per ball (invalid ones pushed to the end) give the two first
+    # and two last valid frames for the extrapolated ends.
+    order = np.sort(np.where(valid, idx, k), axis=1)
+    first, second = order[:, 0], order[:, 1]
+    last = k - 1 - np.argmax(valid[:, ::-1], axis=1)
+    before_last = prev[np.arange(n), np.maximum(last - 1, 0)]
+    lo = np.where(prev < 0, first[:, None], np.where(nxt >= k, before_last[:, None], prev))
+    hi = np.where(prev < 0, second[:, None], np.where(nxt >= k, last[:, None], nxt))
+    rows = np.arange(n)[:, None]
+    p_lo, p_hi = pos[rows, lo], pos[rows, hi]
+    span = np.where(hi > lo, hi - lo, 1)
+    frac = ((idx - lo) / span)[..., None]
+    filled = p_lo + frac * (p_hi - p_lo)
+    return np.where(valid[..., None], pos, filled)
+
+
+def normalise_positions(positions: ArrayLike, obs_dt: float) -> NDArray[np.float32]:
+    """The LSTM's input: the one place where observations are scaled (a fixed affine map).
+
+    Dropped frames are first filled (:func:`fill_dropped`). Step 0 carries the first position,
+    (p₀ − :data:`POSITION_REFERENCE`) / :data:`POSITION_SCALE`; step k ≥ 1 carries the
+    frame-to-frame velocity (p_k − p_{k−1}) / (obs_dt · :data:`VELOCITY_SCALE`). Both are O(1).
+    The map is linear in the positions (so it loses nothing), but it hands the LSTM the
+    velocities directly: measured on 100-0-0-0, the hitting-plane error after 2,000 steps fell
+    from 10 cm (plain scaled positions) to 3.5 cm.
+
+    Args:
+        positions: (N, K, 3) m, observed positions (NaN rows = dropped frames).
+        obs_dt: s, time between frames.
+
+    Returns:
+        (N, K, 3) float32.
+    """
+    if not (np.isfinite(obs_dt) and obs_dt > 0):
+        raise ValueError(f"obs_dt must be positive, got {obs_dt!r}")
+    pos = fill_dropped(positions)
+    out = np.empty_like(pos)
+    out[:, :1] = (pos[:, :1] - POSITION_REFERENCE) / POSITION_SCALE
+    out[:, 1:] = np.diff(pos, axis=1) / (obs_dt * VELOCITY_SCALE)
+    return out.astype(np.float32)
+
+
+def hit_targets(hit: HitState) -> FloatArray:
+    """The regression targets of a batch of true hitting-plane states, (N, 6): x, z, v, t."""
+    return np.column_stack([hit.p[:, 0], hit.p[:, 2], hit.v, hit.t])
+
+
+class TrajectoryEncoder(nn.Module):
+    """LSTM over normalised observations → 50-d state, and a head → hitting-plane state.
+
+    The head's outputs are standardised: ``target_mean`` and ``target_std`` (buffers, set from
+    the pre-training data by :func:`pretrain_encoder`) map them to SI units.
+    """
+
+    def __init__(self, hidden: int = 50, head_hidden: tuple[int, ...] = (64, 64)) -> None:
+        super().__init__()
+        self.lstm = nn.LSTM(input_size=3, hidden_size=hidden, batch_first=True)
+        self.head = mlp([hidden, *head_hidden, len(_TARGETS)], activation=nn.Tanh)
+        self.register_buffer("target_mean", torch.zeros(len(_TARGETS)))
+        self.register_buffer("target_std", torch.ones(len(_TARGETS)))
+
+    @property
+    def state_size(self) -> int:
+        """Size of the agent's state (the LSTM's hidden size)."""
+        return int(self.lstm.hidden_size)
+
+    def state(self, x: torch.Tensor) -> torch.Tensor:
+        """Final LSTM hidden state, (N, hidden), of normalised inputs x (N, K, 3)."""
+        _, (h, _) = self.lstm(x)
+        return h[-1]
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(state (N, hidden), standardised prediction (N, 6)) of normalised inputs (N, K, 3)."""
+        h = self.state(x)
+        return h, self.head(h)
+
+    def to_si(self, prediction: torch.Tensor) -> torch.Tensor:
+        """Standardised head output → x, z (m), v (m/s), t (s)."""
+        return prediction * self.target_std + self.target_mean
+
+    @torch.no_grad()
+    def encode(self, x: NDArray[np.float32], y_hit: float) -> tuple[torch.Tensor, HitState]:
+        """The agent's state and the predicted hitting-plane state of normalised inputs.
+
+        Args:
+            x: (N, K, 3) from :func:`normalise_positions`.
+            y_hit: m, the hitting plane (the predicted position's y).
+
+        Returns:
+            (state (N, hidden) float32 tensor, HitState with p (N, 3), v, t; w is zero).
+        """
+        h, pred = self(torch.from_numpy(x))
+        si = self.to_si(pred).double().numpy()
+        n = si.shape[0]
+        p = np.column_stack([si[:, 0], np.full(n, float(y_hit)), si[:, 1]])
+        return h, HitState(t=si[:, 5].copy(), p=p, v=si[:, 2:5].copy(), w=np.zeros((n, 3)))
+
+
+@dataclass(frozen=True)
+class EncoderErrors:
+    """Held-out hitting-plane prediction errors of the encoder.
+
+    Attributes:
+        position_mean, position_p95: m, ‖(Δx, Δz)‖ of the hit point.
+        velocity_mean, velocity_p95: m/s, ‖Δv‖.
+        time_mean: s, mean |Δt|.
+        n: number of held-out balls.
+    """
+
+    position_mean: float
+    position_p95: float
+    velocity_mean: float
+    velocity_p95: float
+    time_mean: float
+    n: int
+
+    def to_dict(self) -> dict[str, float | int]:
+        """JSON-ready."""
+        return dict(self.__dict__)
+
+
+def encoder_errors(
+    encoder: TrajectoryEncoder, x: NDArray[np.float32], hit: HitState
+) -> EncoderErrors:
+    """The encoder's errors on normalised inputs ``x`` against the true states ``hit``."""
+    _, est = encoder.encode(x, float(hit.p[0, 1]) if len(hit) else 0.0)
+    dp = np.hypot(est.p[:, 0] - hit.p[:, 0], est.p[:, 2] - hit.p[:, 2])
+    dv = np.linalg.norm(est.v - hit.v, axis=1)
+    return EncoderErrors(
+        position_mean=float(dp.mean()),
+        position_p95=float(np.percentile(dp, 95)),
+        velocity_mean=float(dv.mean()),
+        velocity_p95=float(np.percentile(dv, 95)),
+        time_mean=float(np.abs(est.t - hit.t).mean()),
+        n=len(hit),
+    )
+
+
+def pretrain_encoder(
+    encoder: TrajectoryEncoder,
+    x: NDArray[np.float32],
+    targets: FloatArray,
+    *,
+    steps: int,
+    head_steps: int,
+    batch: int,
+    lr: float,
+    rng: np.random.Generator,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[float]:
+    """Supervised pre-training: MSE of the standardised hitting-plane state.
+
+    Two phases, both Adam with a one-cycle learning-rate schedule peaking at ``lr``:
+    ``steps`` joint steps of LSTM and head, then ``head_steps`` of the head alone on the frozen
+    LSTM's states, which are computed once (an LSTM step costs ~10× a head step).
+
+    Args:
+        encoder: the module, trained in place (its target buffers are set here).
+        x: (N, K, 3) normalised inputs.
+        targets: (N, 6) from :func:`hit_targets`.
+        steps: joint steps.
+        head_steps: head-only steps.
+        batch: minibatch size.
+        lr: peak learning rate.
+        rng: draws the minibatches.
+        progress: called with (step done, total steps).
+
+    Returns:
+        The training loss after each step.
+    """
+    mean = targets.mean(axis=0)
+    std = targets.std(axis=0)
+    std = np.where(std > 0, std, 1.0)
+    encoder.target_mean.copy_(torch.from_numpy(mean).float())
+    encoder.target_std.copy_(torch.from_numpy(std).float())
+    xt = torch.from_numpy(np.ascontiguousarray(x))
+    yt = torch.from_numpy((targets - mean) / std).float()
+    n = xt.shape[0]
+    total = steps + head_steps
+    losses: list[float] = []
+
+    def run(
+        params: list[nn.Parameter], n_steps: int, loss_of: Callable[[torch.Tensor], torch.Tensor]
+    ) -> None:
+        if n_steps == 0:
+            return
+        opt = torch.optim.Adam(params, lr=lr)
+        sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=n_steps)
+        for _ in range(n_steps):
+            idx = torch.from_numpy(rng.integers(0, n, batch))
+            loss = loss_of(idx)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            losses.append(float(loss.detach()))
+            if progress is not None:
+                progress(len(losses), total)
+
+    encoder.train()
+    run(list(encoder.parameters()), steps, lambda i: ((encoder(xt[i])[1] - yt[i]) ** 2).mean())
+    if head_steps:
+        with torch.no_grad():
+            h = torch.cat([encoder.state(xt[k : k + 8192]) for k in range(0, n, 8192)])
+        run(
+            list(encoder.head.parameters()),
+            head_steps,
+            lambda i: ((encoder.head(h[i]) - yt[i]) ** 2).mean(),
+        )
+    encoder.eval()
+    return losses

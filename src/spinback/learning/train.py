@@ -1,0 +1,494 @@
+"""Training: pre-train the encoder, then the agent for exactly ``config.episodes`` episodes.
+
+One call of :func:`train` fills a run folder (every path stays inside it)::
+
+    config.json    the TrainConfig            params.json   the BallParams of the simulation
+    encoder.pt     the pre-trained encoder    encoder.json  its held-out errors
+    checkpoint.pt  the latest agent checkpoint (written atomically every checkpoint_every)
+    log.csv        moving reward per batch    tb/           TensorBoard, only if installed
+    policy.pt      the finished policy (encoder + actor), what DrlPolicy.load reads
+    result.json    the summary of the finished run
+
+Episodes are simulated in batches (``sample_tasks`` → encode → act with exploration noise →
+:func:`~spinback.learning.policy.deploy` → ``play``); after each batch the agent takes
+``updates_per_batch`` gradient steps. The encoder is frozen while the agent trains, so each
+ball's state is computed once.
+
+**Resuming.** Calling :func:`train` again on an interrupted folder (the same config) continues
+from the last checkpoint and ends with the same numbers, bit for bit, as an uninterrupted run:
+checkpoints hold the weights, optimiser states, replay buffer, the numpy generators' states and
+the progress, and they are taken only between batches. A finished folder is returned as is.
+
+**Randomness.** One seed: ``SeedSequence(seed, spawn_key=(5,))`` spawns one stream per use
+(encoder data, encoder weights, encoder minibatches, agent weights, episodes, exploration,
+replay sampling). The key 5 keeps training streams apart from the evaluation balls of
+``spinback.experiments`` (key 7). No global RNG: torch draws only the initial weights, from a
+``torch.Generator`` seeded from its stream.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from spinback.env.episode import TaskBatch, TaskConfig, play, sample_tasks
+from spinback.learning.agent import Agent, ReplayBuffer
+from spinback.learning.config import TrainConfig
+from spinback.learning.encoder import (
+    TrajectoryEncoder,
+    encoder_errors,
+    hit_targets,
+    normalise_positions,
+    pretrain_encoder,
+)
+from spinback.learning.nets import build, count_parameters
+from spinback.learning.policy import ENCODER_FILE, POLICY_FILE, deploy, load_state
+from spinback.physics import BallParams
+from spinback.physics._io import atomic_write_bytes, atomic_write_text
+
+__all__ = ["LOG_COLUMNS", "Progress", "TrainResult", "task_config", "train"]
+
+_TRAIN_STREAM = 5
+_STREAMS = (
+    "encoder_data",
+    "encoder_init",
+    "encoder_batches",
+    "agent_init",
+    "episodes",
+    "exploration",
+    "replay",
+)
+_CHECKPOINT_FORMAT = 1
+_CHECKPOINT = "checkpoint.pt"
+
+#: Columns of log.csv, one row per batch of episodes.
+LOG_COLUMNS = (
+    "episodes",
+    "batch_reward",
+    "moving_reward",
+    "batch_success",
+    "moving_success",
+    "critic_loss",
+    "actor_q",
+    "exploration_noise",
+)
+
+Progress = Callable[[str, int, int, dict[str, float]], None]
+"""``progress(phase, done, total, info)``: phase ``"encoder"`` (steps) or ``"agent"``
+(episodes); ``info`` holds the latest loss or moving reward. Raising from it stops training
+(an interrupted run resumes from its last checkpoint)."""
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """Summary of a finished run (also written to ``result.json``).
+
+    Attributes:
+        run_dir: the run folder.
+        episodes: episodes trained.
+        moving_reward: mean reward of the last ``log_window`` training episodes (with
+            exploration noise).
+        moving_success: success rate of those episodes.
+        encoder: the encoder's held-out errors (m, m/s, s).
+        parameters: trainable scalars per network (LSTM, head, actor, critics) and totals.
+        wall_s: seconds spent per phase (this call only when resumed).
+    """
+
+    run_dir: Path
+    episodes: int
+    moving_reward: float
+    moving_success: float
+    encoder: dict[str, float]
+    parameters: dict[str, int]
+    wall_s: dict[str, float]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        out = dict(self.__dict__)
+        out["run_dir"] = str(self.run_dir)
+        return out
+
+
+def task_config(config: TrainConfig) -> TaskConfig:
+    """The environment setting of a training run (the env's defaults, the run's group/targets)."""
+    return TaskConfig(group=config.group, target_mode=config.target_mode)  # type: ignore[arg-type]
+
+
+def _streams(seed: int) -> dict[str, np.random.SeedSequence]:
+    root = np.random.SeedSequence(seed, spawn_key=(_TRAIN_STREAM,))
+    return dict(zip(_STREAMS, root.spawn(len(_STREAMS)), strict=True))
+
+
+def _torch_generator(seq: np.random.SeedSequence) -> torch.Generator:
+    return torch.Generator().manual_seed(int(seq.generate_state(1, dtype=np.uint64)[0] >> 1))
+
+
+def _save_torch(path: Path, obj: dict[str, Any]) -> None:
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def _rng_state(rng: np.random.Generator) -> str:
+    return json.dumps(rng.bit_generator.state)
+
+
+def _set_rng_state(rng: np.random.Generator, state: str) -> None:
+    rng.bit_generator.state = json.loads(state)
+
+
+# ----------------------------------------------------------------------------------------------
+# Run folder
+# ----------------------------------------------------------------------------------------------
+
+
+def _prepare(out_dir: Path, config: TrainConfig, params: BallParams) -> None:
+    """Create the folder, or check that it belongs to this config and these params."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cfg_path, par_path = out_dir / "config.json", out_dir / "params.json"
+    if cfg_path.exists():
+        saved = TrainConfig.load(cfg_path)
+        if saved != config:
+            diff = [k for k, v in config.to_dict().items() if saved.to_dict()[k] != v]
+            raise ValueError(
+                f"{out_dir} holds a run with a different config (differs in: "
+                f"{', '.join(diff)}); choose another output folder or the same options"
+            )
+        if par_path.exists() and BallParams.load(par_path) != params:
+            raise ValueError(f"{out_dir} holds a run with different ball parameters")
+    else:
+        config.save(cfg_path)
+    if not par_path.exists():
+        params.save(par_path)
+
+
+# ----------------------------------------------------------------------------------------------
+# Encoder
+# ----------------------------------------------------------------------------------------------
+
+
+def _encoder(
+    config: TrainConfig,
+    task: TaskConfig,
+    params: BallParams,
+    streams: dict[str, np.random.SeedSequence],
+    out_dir: Path,
+    progress: Progress | None,
+) -> tuple[TrajectoryEncoder, dict[str, Any]]:
+    """The pre-trained encoder: loaded from the run folder, or trained (deterministically)."""
+    path, info_path = out_dir / ENCODER_FILE, out_dir / "encoder.json"
+    encoder = build(
+        lambda: TrajectoryEncoder(config.lstm_hidden, config.head_hidden),
+        _torch_generator(streams["encoder_init"]),
+    )
+    if path.exists() and info_path.exists():
+        encoder.load_state_dict(load_state(path)["encoder"])
+        return encoder.eval(), json.loads(info_path.read_text())
+    start = time.perf_counter()
+    data_rng = np.random.default_rng(streams["encoder_data"])
+    n, n_hold = config.encoder_samples, config.encoder_holdout
+    tasks = sample_tasks(n + n_hold, task, data_rng, params)
+    x = normalise_positions(tasks.positions, task.obs_interval)
+    targets = hit_targets(tasks.hit)
+    holdout = tasks.hit.select(np.arange(n, n + n_hold))
+    t_data = time.perf_counter() - start
+
+    def report(done: int, total: int) -> None:
+        if progress is not None and (done % 50 == 0 or done == total):
+            progress("encoder", done, total, {})
+
+    losses = pretrain_encoder(
+        encoder,
+        x[:n],
+        targets[:n],
+        steps=config.encoder_steps,
+        head_steps=config.encoder_head_steps,
+        batch=config.encoder_batch,
+        lr=config.encoder_lr,
+        rng=np.random.default_rng(streams["encoder_batches"]),
+        progress=report,
+    )
+    errors = encoder_errors(encoder, x[n:], holdout).to_dict()
+    untrained = build(
+        lambda: TrajectoryEncoder(config.lstm_hidden, config.head_hidden),
+        _torch_generator(streams["encoder_init"]),
+    )
+    untrained.target_mean.copy_(encoder.target_mean)
+    untrained.target_std.copy_(encoder.target_std)
+    info = {
+        "holdout": errors,
+        "holdout_untrained": encoder_errors(untrained, x[n:], holdout).to_dict(),
+        "final_loss": losses[-1] if losses else None,
+        "data_s": t_data,
+        "train_s": time.perf_counter() - start - t_data,
+    }
+    _save_torch(path, {"encoder": encoder.state_dict()})
+    atomic_write_text(info_path, json.dumps(info, indent=2) + "\n")
+    return encoder, info
+
+
+# ----------------------------------------------------------------------------------------------
+# Agent loop
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Progress:
+    """What the loop carries from batch to batch (all of it goes into the checkpoint)."""
+
+    episodes: int
+    recent_rewards: np.ndarray  # rewards of the last log_window episodes, oldest first
+    recent_success: np.ndarray
+    log: list[list[float]]
+
+
+def _noise(config: TrainConfig, episodes_done: int) -> float:
+    """Exploration std, decaying linearly from exploration_noise to exploration_noise_final."""
+    frac = episodes_done / max(config.episodes, 1)
+    return config.exploration_noise + frac * (
+        config.exploration_noise_final - config.exploration_noise
+    )
+
+
+def _write_log(path: Path, rows: list[list[float]]) -> None:
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(LOG_COLUMNS)
+    writer.writerows([_fmt(row) for row in rows])
+    atomic_write_text(path, text.getvalue())
+
+
+def _fmt(row: list[float]) -> list[str]:
+    return [str(int(row[0])), *(format(v, ".9g") for v in row[1:])]
+
+
+def _open_tensorboard(out_dir: Path) -> Any:
+    """A SummaryWriter under out_dir/tb when tensorboard is installed, else None."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        return None
+    return SummaryWriter(log_dir=str(out_dir / "tb"))  # pragma: no cover - not installed here
+
+
+def _play_batch(
+    n: int,
+    *,
+    config: TrainConfig,
+    task: TaskConfig,
+    params: BallParams,
+    encoder: TrajectoryEncoder,
+    agent: Agent,
+    state: _Progress,
+    rng_episodes: np.random.Generator,
+    rng_explore: np.random.Generator,
+) -> tuple[torch.Tensor, np.ndarray, np.ndarray, np.ndarray]:
+    """Simulate n episodes: sample, encode, explore, deploy, play."""
+    tasks: TaskBatch = sample_tasks(n, task, rng_episodes, params)
+    x = normalise_positions(tasks.positions, task.obs_interval)
+    states, hit = encoder.encode(x, tasks.serves.y_hit)
+    actions = agent.explore(
+        states,
+        _noise(config, state.episodes),
+        rng_explore,
+        uniform=state.episodes < config.warmup_episodes,
+    )
+    command = deploy(
+        hit,
+        actions * config.spin_bound,
+        tasks.target,
+        tasks.net_height,
+        params,
+        planner=config.planner,  # type: ignore[arg-type]
+        solver=config.solver,
+    )
+    result = play(tasks, command, params)
+    return states, actions, result.reward, result.outcome.success
+
+
+def train(
+    config: TrainConfig,
+    out_dir: str | Path,
+    *,
+    params: BallParams | None = None,
+    progress: Progress | None = None,
+) -> TrainResult:
+    """Pre-train the encoder, then train the agent; resumable (module docstring).
+
+    Args:
+        config: the hyperparameters (saved as ``config.json``).
+        out_dir: the run folder (created; an existing one must hold the same config).
+        params: ball parameters of the simulation (Table 1 by default; saved as params.json).
+        progress: called after encoder steps and after each batch of episodes.
+
+    Returns:
+        The run's :class:`TrainResult`.
+
+    Raises:
+        ValueError: the folder holds a run of another config or other params.
+    """
+    previous = torch.get_num_threads()
+    torch.set_num_threads(config.torch_threads)
+    try:
+        return _train(config, Path(out_dir), params or BallParams(), progress)
+    finally:
+        torch.set_num_threads(previous)
+
+
+def _train(
+    config: TrainConfig, out_dir: Path, params: BallParams, progress: Progress | None
+) -> TrainResult:
+    _prepare(out_dir, config, params)
+    result_path = out_dir / "result.json"
+    if result_path.exists() and (out_dir / POLICY_FILE).exists():
+        saved = json.loads(result_path.read_text())
+        return TrainResult(**{**saved, "run_dir": out_dir})
+
+    t0 = time.perf_counter()
+    streams = _streams(config.seed)
+    task = task_config(config)
+    encoder, encoder_info = _encoder(config, task, params, streams, out_dir, progress)
+    t_encoder = time.perf_counter() - t0
+
+    agent = Agent(encoder.state_size, config, _torch_generator(streams["agent_init"]))
+    buffer = ReplayBuffer(config.buffer_size, encoder.state_size)
+    rngs = {k: np.random.default_rng(streams[k]) for k in ("episodes", "exploration", "replay")}
+    state = _Progress(0, np.zeros(0), np.zeros(0, dtype=bool), [])
+    ckpt_path, log_path = out_dir / _CHECKPOINT, out_dir / "log.csv"
+    if ckpt_path.exists():
+        ckpt = load_state(ckpt_path)
+        if ckpt.get("format") != _CHECKPOINT_FORMAT:
+            raise ValueError(f"{ckpt_path} has an unknown format {ckpt.get('format')!r}")
+        agent.load_state_dict(ckpt["agent"])
+        buffer.load_state_dict(ckpt["buffer"])
+        for name, rng in rngs.items():
+            _set_rng_state(rng, ckpt["rng"][name])
+        state = _Progress(
+            int(ckpt["episodes"]),
+            ckpt["recent_rewards"].numpy(),
+            ckpt["recent_success"].numpy(),
+            [list(map(float, row)) for row in ckpt["log"]],
+        )
+    _write_log(log_path, state.log)  # drops rows logged after the checkpoint
+    writer = _open_tensorboard(out_dir)
+
+    def checkpoint() -> None:
+        _save_torch(
+            ckpt_path,
+            {
+                "format": _CHECKPOINT_FORMAT,
+                "episodes": state.episodes,
+                "agent": agent.state_dict(),
+                "buffer": buffer.state_dict(),
+                "rng": {name: _rng_state(rng) for name, rng in rngs.items()},
+                "recent_rewards": torch.from_numpy(state.recent_rewards.copy()),
+                "recent_success": torch.from_numpy(state.recent_success.copy()),
+                "log": torch.tensor(state.log, dtype=torch.float64),
+            },
+        )
+
+    t_loop = time.perf_counter()
+    while state.episodes < config.episodes:
+        n = min(config.episodes_per_batch, config.episodes - state.episodes)
+        states, actions, rewards, success = _play_batch(
+            n,
+            config=config,
+            task=task,
+            params=params,
+            encoder=encoder,
+            agent=agent,
+            state=state,
+            rng_episodes=rngs["episodes"],
+            rng_explore=rngs["exploration"],
+        )
+        buffer.add(states, actions, rewards)
+        noise = _noise(config, state.episodes)
+        state.episodes += n
+        state.recent_rewards = np.concatenate([state.recent_rewards, rewards])[-config.log_window :]
+        state.recent_success = np.concatenate([state.recent_success, success])[-config.log_window :]
+
+        n_updates = round(config.updates_per_batch * n / config.episodes_per_batch)
+        critic_losses, actor_qs = [], []
+        if buffer.size >= config.batch_size:
+            for _ in range(n_updates):
+                info = agent.update(buffer, rngs["replay"])
+                critic_losses.append(info["critic_loss"])
+                if "actor_q" in info:
+                    actor_qs.append(info["actor_q"])
+        row = [
+            float(state.episodes),
+            float(rewards.mean()),
+            float(state.recent_rewards.mean()),
+            float(success.mean()),
+            float(state.recent_success.mean()),
+            float(np.mean(critic_losses)) if critic_losses else float("nan"),
+            float(np.mean(actor_qs)) if actor_qs else float("nan"),
+            float(noise),
+        ]
+        state.log.append(row)
+        with log_path.open("a", encoding="utf-8") as handle:
+            handle.write(",".join(_fmt(row)) + "\n")
+        if writer is not None:  # pragma: no cover - tensorboard is not installed here
+            for name, value in zip(LOG_COLUMNS[1:], row[1:], strict=True):
+                writer.add_scalar(name, value, state.episodes)
+        previous = state.episodes - n
+        if (
+            state.episodes // config.checkpoint_every > previous // config.checkpoint_every
+            or state.episodes == config.episodes
+        ):
+            checkpoint()
+        if progress is not None:
+            progress(
+                "agent",
+                state.episodes,
+                config.episodes,
+                {"moving_reward": row[2], "moving_success": row[4]},
+            )
+    if writer is not None:  # pragma: no cover
+        writer.close()
+    t_agent = time.perf_counter() - t_loop
+
+    _save_torch(
+        out_dir / POLICY_FILE,
+        {
+            "encoder": encoder.state_dict(),
+            "actor": agent.actor.state_dict(),
+            "meta": json.dumps(
+                {"y_hit": task.serve.y_hit, "obs_dt": task.obs_interval, "n_points": task.n_points}
+            ),
+        },
+    )
+    counts = {
+        "lstm": count_parameters(encoder.lstm),
+        "encoder_head": count_parameters(encoder.head),
+        **agent.parameter_count(),
+    }
+    counts["lstm_actor_critics"] = counts["lstm"] + counts["actor"] + counts["critics"]
+    counts["total"] = counts["lstm_actor_critics"] + counts["encoder_head"]
+    result = TrainResult(
+        run_dir=out_dir,
+        episodes=state.episodes,
+        moving_reward=float(state.recent_rewards.mean()),
+        moving_success=float(state.recent_success.mean()),
+        encoder=encoder_info["holdout"],
+        parameters=counts,
+        wall_s={
+            "encoder": t_encoder,
+            "agent": t_agent,
+            "total": time.perf_counter() - t0,
+        },
+    )
+    atomic_write_text(result_path, json.dumps(result.to_dict(), indent=2) + "\n")
+    return result

@@ -1,0 +1,169 @@
+"""Training runs: determinism, resume after an interruption, run-folder checks, and learning."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from spinback.env import TaskConfig, play, sample_tasks
+from spinback.learning.agent import Actor
+from spinback.learning.config import TrainConfig
+from spinback.learning.nets import build
+from spinback.learning.policy import DrlPolicy, load_state
+from spinback.learning.train import LOG_COLUMNS, train
+from spinback.physics import BallParams
+
+TINY = TrainConfig(
+    episodes=1200,
+    encoder_samples=1500,
+    encoder_holdout=300,
+    encoder_steps=60,
+    encoder_head_steps=100,
+    encoder_batch=128,
+    warmup_episodes=300,
+    episodes_per_batch=200,
+    updates_per_batch=40,
+    batch_size=128,
+    checkpoint_every=400,
+    log_window=400,
+)
+
+
+class _Stop(Exception):
+    pass
+
+
+def _weights(run) -> dict[str, torch.Tensor]:
+    saved = load_state(run / "policy.pt")
+    return {f"{k}.{n}": t for k in ("encoder", "actor") for n, t in saved[k].items()}
+
+
+def _same_weights(a, b) -> bool:
+    wa, wb = _weights(a), _weights(b)
+    return wa.keys() == wb.keys() and all(torch.equal(wa[k], wb[k]) for k in wa)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """Two uninterrupted runs of the same config and seed, and one of another seed."""
+    root = tmp_path_factory.mktemp("runs")
+    out = {}
+    for name, config in (("a", TINY), ("b", TINY), ("seed1", TINY.replace(seed=1))):
+        out[name] = root / name
+        train(config, out[name])
+    return out
+
+
+def test_run_folder_holds_config_params_log_checkpoint_policy(runs) -> None:
+    run = runs["a"]
+    assert TrainConfig.load(run / "config.json") == TINY
+    assert BallParams.load(run / "params.json") == BallParams()
+    lines = (run / "log.csv").read_text().splitlines()
+    assert lines[0] == ",".join(LOG_COLUMNS)
+    episodes = [int(line.split(",")[0]) for line in lines[1:]]
+    assert episodes == list(range(200, 1201, 200))  # exactly TINY.episodes, in batches
+    ckpt = load_state(run / "checkpoint.pt")  # weights_only=True: tensors, numbers, strings
+    assert ckpt["episodes"] == 1200
+    assert set(ckpt) >= {"agent", "buffer", "rng", "recent_rewards", "log"}
+    assert ckpt["buffer"]["rewards"].shape == (1200,)
+    result = json.loads((run / "result.json").read_text())
+    assert result["episodes"] == 1200
+    assert result["parameters"]["lstm_actor_critics"] == 24_253
+    assert -1.0 <= result["moving_reward"] <= 1.0
+    assert set(result["encoder"]) >= {"position_mean", "position_p95", "velocity_mean"}
+    files = {p.name for p in run.iterdir()}
+    assert files == {
+        "config.json",
+        "params.json",
+        "encoder.pt",
+        "encoder.json",
+        "checkpoint.pt",
+        "log.csv",
+        "policy.pt",
+        "result.json",
+    }
+
+
+def test_same_seed_same_numbers(runs) -> None:
+    assert (runs["a"] / "log.csv").read_text() == (runs["b"] / "log.csv").read_text()
+    assert _same_weights(runs["a"], runs["b"])
+    assert (runs["a"] / "log.csv").read_text() != (runs["seed1"] / "log.csv").read_text()
+    assert not _same_weights(runs["a"], runs["seed1"])
+
+
+def test_resume_after_an_interruption_ends_like_an_uninterrupted_run(runs, tmp_path) -> None:
+    run = tmp_path / "interrupted"
+
+    def stop_at_600(phase: str, done: int, total: int, info: dict) -> None:
+        if phase == "agent" and done == 600:  # past the checkpoint at 400
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        train(TINY, run, progress=stop_at_600)
+    assert load_state(run / "checkpoint.pt")["episodes"] == 400
+    assert not (run / "policy.pt").exists()
+    assert len((run / "log.csv").read_text().splitlines()) == 1 + 3  # rows up to 600
+    seen = []
+    train(TINY, run, progress=lambda phase, done, total, info: seen.append((phase, done)))
+    assert seen[0] == ("agent", 600)  # resumed after the checkpoint, no encoder steps
+    assert (run / "log.csv").read_text() == (runs["a"] / "log.csv").read_text()
+    assert _same_weights(run, runs["a"])
+    a, b = load_state(run / "checkpoint.pt"), load_state(runs["a"] / "checkpoint.pt")
+    assert a["rng"] == b["rng"]
+    assert torch.equal(a["buffer"]["states"], b["buffer"]["states"])
+
+
+def test_a_finished_run_is_returned_unchanged(runs) -> None:
+    before = {p.name: p.stat().st_mtime_ns for p in runs["a"].iterdir()}
+    result = train(TINY, runs["a"], progress=lambda *a: pytest.fail("trained again"))
+    assert result.episodes == TINY.episodes
+    assert {p.name: p.stat().st_mtime_ns for p in runs["a"].iterdir()} == before
+
+
+def test_a_folder_of_another_config_or_params_is_refused(runs) -> None:
+    with pytest.raises(ValueError, match=r"different config.*episodes"):
+        train(TINY.replace(episodes=999), runs["a"])
+    with pytest.raises(ValueError, match="different ball parameters"):
+        train(TINY, runs["a"], params=BallParams(mu=0.3))
+
+
+def _eta(policy, tasks, params) -> float:
+    return float(play(tasks, policy.decide(tasks.request()).command, params).outcome.success.mean())
+
+
+def test_short_training_improves_eta_over_the_untrained_policy(tmp_path) -> None:
+    config = TrainConfig(
+        episodes=3000,
+        encoder_samples=10_000,
+        encoder_holdout=500,
+        encoder_steps=600,
+        encoder_head_steps=500,
+        encoder_batch=512,
+        warmup_episodes=500,
+        episodes_per_batch=250,
+        updates_per_batch=100,
+        checkpoint_every=3000,
+    )
+    train(config, tmp_path)
+    params = BallParams()
+    trained = DrlPolicy.load(tmp_path)
+    untrained = dataclasses.replace(
+        trained, actor=build(lambda: Actor(50, (64, 64)), torch.Generator().manual_seed(0))
+    )
+    tasks = sample_tasks(1000, TaskConfig(group="100-0-0-0"), np.random.default_rng(99), params)
+    eta_untrained, eta_trained = _eta(untrained, tasks, params), _eta(trained, tasks, params)
+    assert eta_trained > eta_untrained + 0.15, (eta_untrained, eta_trained)
+
+
+@pytest.mark.slow
+def test_paper_scale_training_returns_nearly_every_ball(tmp_path) -> None:
+    """50,000 episodes of 100-0-0-0 (the paper: η = 100 %), about two minutes."""
+    result = train(TrainConfig(group="100-0-0-0", episodes=50_000), tmp_path)
+    params = BallParams()
+    tasks = sample_tasks(1000, TaskConfig(group="100-0-0-0"), np.random.default_rng(7), params)
+    assert _eta(DrlPolicy.load(tmp_path), tasks, params) >= 0.97
+    assert result.moving_reward > 0.5
