@@ -27,6 +27,9 @@ def _root() -> None:
 from spinback.cli import evaluate  # noqa: E402
 
 app.command("evaluate")(evaluate.main)
+from spinback.cli import reproduce  # noqa: E402
+
+app.command("reproduce")(reproduce.main)
 from spinback.cli import calibrate  # noqa: E402
 
 app.command("calibrate")(calibrate.main)
