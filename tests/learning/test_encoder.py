@@ -18,7 +18,7 @@ from spinback.learning.encoder import (
     normalise_positions,
     pretrain_encoder,
 )
-from spinback.learning.nets import build, count_parameters
+from spinback.learning.nets import build, count_parameters, torch_threads
 from spinback.physics import BallParams
 
 PARAMS = BallParams()
@@ -118,16 +118,17 @@ def test_pretraining_lowers_the_prediction_error() -> None:
     y = hit_targets(tasks.hit)
     hold = tasks.hit.select(np.arange(n, n + n_hold))
     encoder = build(TrajectoryEncoder, torch.Generator().manual_seed(0))
-    losses = pretrain_encoder(
-        encoder,
-        x[:n],
-        y[:n],
-        steps=300,
-        head_steps=300,
-        batch=256,
-        lr=1e-2,
-        rng=np.random.default_rng(4),
-    )
+    with torch_threads(1):  # the flights above reset torch's thread count
+        losses = pretrain_encoder(
+            encoder,
+            x[:n],
+            y[:n],
+            steps=300,
+            head_steps=300,
+            batch=256,
+            lr=1e-2,
+            rng=np.random.default_rng(4),
+        )
     assert len(losses) == 600 and np.all(np.isfinite(losses))
     trained = encoder_errors(encoder, x[n:], hold)
     # Baseline that knows only the training targets' mean (what the untrained head outputs

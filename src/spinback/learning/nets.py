@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import TypeVar
 
 import torch
 from torch import nn
 
-__all__ = ["build", "count_parameters", "empty", "init_uniform_", "mlp"]
+__all__ = ["build", "count_parameters", "empty", "init_uniform_", "mlp", "torch_threads"]
 
 M = TypeVar("M", bound=nn.Module)
 
@@ -81,3 +82,18 @@ def build(factory: Callable[[], M], generator: torch.Generator) -> M:
 def count_parameters(module: nn.Module) -> int:
     """Number of trainable scalars of ``module``."""
     return sum(p.numel() for p in module.parameters() if p.requires_grad)
+
+
+@contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Run the block with torch on ``n`` threads, then restore the previous count.
+
+    Needed around torch work that follows a compiled flight: numba's OpenMP layer resets the
+    process-wide thread count that torch reads (see ``spinback.learning.train``).
+    """
+    previous = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)

@@ -24,7 +24,7 @@ from spinback.control.types import HitState, RacketCommand, StrokeDecision, Stro
 from spinback.learning.agent import Actor
 from spinback.learning.config import TrainConfig
 from spinback.learning.encoder import TrajectoryEncoder, normalise_positions
-from spinback.learning.nets import empty
+from spinback.learning.nets import empty, torch_threads
 from spinback.physics import BallParams
 
 __all__ = [
@@ -135,8 +135,9 @@ class DrlPolicy:
         """The agent's states (N, 50) and the hitting-plane estimate with the actor's spin."""
         self._check(request)
         x = normalise_positions(request.positions, request.obs_dt)
-        state, hit = self.encoder.encode(x, self.y_hit)
-        with torch.no_grad():
+        # One thread: small batches gain nothing from two, and lose much on shared cores.
+        with torch_threads(1), torch.no_grad():
+            state, hit = self.encoder.encode(x, self.y_hit)
             spin = self.actor(state).double().numpy() * self.spin_bound
         return state, HitState(t=hit.t, p=hit.p, v=hit.v, w=spin)
 

@@ -51,7 +51,7 @@ from spinback.learning.encoder import (
     normalise_positions,
     pretrain_encoder,
 )
-from spinback.learning.nets import build, count_parameters
+from spinback.learning.nets import build, count_parameters, torch_threads
 from spinback.learning.policy import ENCODER_FILE, POLICY_FILE, deploy, load_state
 from spinback.physics import BallParams
 from spinback.physics._io import atomic_write_bytes, atomic_write_text
@@ -139,6 +139,16 @@ def _save_torch(path: Path, obj: dict[str, Any]) -> None:
     atomic_write_bytes(path, buffer.getvalue())
 
 
+def _pin_threads(config: TrainConfig) -> None:
+    """Set torch's thread count again before each torch phase.
+
+    The compiled flights (numba's OpenMP threading layer) reset the process-wide OpenMP thread
+    count that torch also reads: after a parallel flight, torch would run on two threads, and
+    on two shared cores their spin-waiting made an LSTM step ~75× slower (measured).
+    """
+    torch.set_num_threads(config.torch_threads)
+
+
 def _rng_state(rng: np.random.Generator) -> str:
     return json.dumps(rng.bit_generator.state)
 
@@ -207,6 +217,7 @@ def _encoder(
         if progress is not None and (done % 50 == 0 or done == total):
             progress("encoder", done, total, {})
 
+    _pin_threads(config)
     losses = pretrain_encoder(
         encoder,
         x[:n],
@@ -298,6 +309,7 @@ def _play_batch(
     """Simulate n episodes: sample, encode, explore, deploy, play."""
     tasks: TaskBatch = sample_tasks(n, task, rng_episodes, params)
     x = normalise_positions(tasks.positions, task.obs_interval)
+    _pin_threads(config)
     states, hit = encoder.encode(x, tasks.serves.y_hit)
     actions = agent.explore(
         states,
@@ -339,12 +351,8 @@ def train(
     Raises:
         ValueError: the folder holds a run of another config or other params.
     """
-    previous = torch.get_num_threads()
-    torch.set_num_threads(config.torch_threads)
-    try:
+    with torch_threads(config.torch_threads):
         return _train(config, Path(out_dir), params or BallParams(), progress)
-    finally:
-        torch.set_num_threads(previous)
 
 
 def _train(
@@ -422,6 +430,7 @@ def _train(
         n_updates = round(config.updates_per_batch * n / config.episodes_per_batch)
         critic_losses, actor_qs = [], []
         if buffer.size >= config.batch_size:
+            _pin_threads(config)
             for _ in range(n_updates):
                 info = agent.update(buffer, rngs["replay"])
                 critic_losses.append(info["critic_loss"])
