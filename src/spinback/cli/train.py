@@ -62,6 +62,9 @@ def main(
             result = train(cfg, out, params=ball, progress=progress)
         except ValueError as exc:
             raise typer.BadParameter(str(exc)) from exc
+        except KeyboardInterrupt:
+            console.print(f"interrupted: re-run the same command to resume from {out}")
+            raise typer.Exit(130) from None
 
     enc = result.encoder
     console.print(

@@ -43,7 +43,8 @@ def _checked_type(name: str, value: Any, default: Any) -> Any:
         return value
     if isinstance(default, str) and isinstance(value, str):
         return value
-    raise ValueError(f"TrainConfig.{name} must be a {type(default).__name__}, got {value!r}")
+    kind = {"int": "an integer", "float": "a number", "str": "a string"}[type(default).__name__]
+    raise ValueError(f"TrainConfig.{name} must be {kind}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -121,7 +122,8 @@ class TrainConfig:
     exploration_noise_final: float = 0.02
     """Exploration std at the last episode (linear decay from ``exploration_noise``)."""
     warmup_episodes: int = 2_000
-    """First episodes act uniformly at random in the spin box (fills the replay buffer)."""
+    """First episodes act uniformly at random in the spin box (fills the replay buffer); a
+    batch that starts inside the warm-up is played wholly at random."""
 
     # ---------------------------------------------------------------- logging ----------------
     log_window: int = 1_000

@@ -280,7 +280,8 @@ def _write_log(path: Path, rows: list[list[float]]) -> None:
 
 
 def _fmt(row: list[float]) -> list[str]:
-    return [str(int(row[0])), *(format(v, ".9g") for v in row[1:])]
+    """A log row as CSV fields; a quantity that does not exist yet (no update) is left blank."""
+    return [str(int(row[0])), *(format(v, ".9g") if np.isfinite(v) else "" for v in row[1:])]
 
 
 def _open_tensorboard(out_dir: Path) -> Any:
