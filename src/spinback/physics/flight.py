@@ -40,6 +40,13 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
+# numba's default OpenMP layer resets the process-wide OpenMP thread count, which drags torch
+# (same process, learning/) back to all cores where it spin-waits on these shared machines
+# (an LSTM step went from 24 ms to 1.8 s). The workqueue layer leaves OpenMP alone; a user's
+# NUMBA_THREADING_LAYER still wins.
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "workqueue"
+
 _BLOCK = 1024  # balls per block: 9 state + 6 scratch arrays × 8 B × 1024 ≈ 120 KiB, in L2.
 _WORLD = 20.0  # |coordinate| beyond which a ball has left the world box (m): divergence.
 
