@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from spinback.control.types import CommandIssue, RacketCommand
 from spinback.physics import BallParams, alpha_beta_from_normal, racket_rebound
+from spinback.physics._arrays import cross
 
 if TYPE_CHECKING:
     from spinback.control.planner import Plan
@@ -101,10 +102,7 @@ def racket_velocity(
     dv = v1 - v0
     dv_n = _dot(n, dv)[:, None]
     return (
-        v0
-        + (dv - dv_n * n) / params.k_v
-        + dv_n * n / (1.0 + params.e_r)
-        - params.r * np.cross(w0, n)
+        v0 + (dv - dv_n * n) / params.k_v + dv_n * n / (1.0 + params.e_r) - params.r * cross(w0, n)
     )
 
 
@@ -119,7 +117,7 @@ def _normal_minnorm(xi: FloatArray, eta: FloatArray) -> tuple[FloatArray, NDArra
         shrink = np.where(too_big, xi_norm / perp_norm, 1.0)
     eta_perp = eta_perp * shrink[:, None]
     ratio = np.minimum(perp_norm * shrink / xi_norm, 1.0)
-    n = np.cross(eta_perp, xi) / (xi_norm**2)[:, None] + np.sqrt(1.0 - ratio**2)[:, None] * xi_hat
+    n = cross(eta_perp, xi) / (xi_norm**2)[:, None] + np.sqrt(1.0 - ratio**2)[:, None] * xi_hat
     return n, too_big
 
 

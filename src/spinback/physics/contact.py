@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from spinback.physics._arrays import as_vectors
+from spinback.physics._arrays import as_vectors, cross
 from spinback.physics.params import BallParams
 
 __all__ = [
@@ -177,9 +177,9 @@ def racket_rebound(
     if np.any(np.abs(norm - 1.0) > 1e-6):
         raise ValueError("racket_normal must be unit vectors")
     u = v - vr
-    s = u - params.r * np.cross(w, n)
+    s = u - params.r * cross(w, n)
     s_n = np.einsum("...i,...i->...", n, s)[..., None]
     u_n = np.einsum("...i,...i->...", n, u)[..., None]
     v_out = v - params.k_v * (s - s_n * n) - (1.0 + params.e_r) * u_n * n
-    w_out = w - params.k_w * params.r * np.cross(s, n)
+    w_out = w - params.k_w * params.r * cross(s, n)
     return v_out, w_out

@@ -25,7 +25,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from spinback.physics._arrays import as_vectors
+from spinback.physics._arrays import as_vectors, cross
 from spinback.physics.params import BallParams, Table
 
 __all__ = [
@@ -138,7 +138,7 @@ def acceleration(v: ArrayLike, w: ArrayLike, params: BallParams) -> FloatArray:
     v = as_vectors(v, "v")
     w = as_vectors(w, "w")
     speed = np.linalg.norm(v, axis=-1, keepdims=True)
-    a = -params.k_d * speed * v + params.k_m * np.cross(w, v)
+    a = -params.k_d * speed * v + params.k_m * cross(w, v)
     a[..., 2] -= params.g
     return a
 
