@@ -1,0 +1,99 @@
+"""``spinback realworld``: the real-robot study in the stand-in world → results.json, report.md."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from spinback.cli._common import console, load_params, read_json_object, results_table
+from spinback.experiments.realworld import RealWorldStudyConfig, run_realworld
+
+
+def main(
+    out: Annotated[Path, typer.Option(help="Study folder.")] = Path("runs/realworld"),
+    strokes: Annotated[
+        int, typer.Option(min=1, help="Real strokes of fine-training (the paper: 292).")
+    ] = 292,
+    seed: Annotated[int, typer.Option(min=0, help="Run seed.")] = 0,
+    checkpoint: Annotated[
+        Path | None,
+        typer.Option(help="Pre-trained run to start from (default: pre-train in simulation)."),
+    ] = None,
+    stroke_batch: Annotated[
+        int, typer.Option(min=1, help="Strokes per fine-tuning round (learning-curve step).")
+    ] = 50,
+    test_strokes: Annotated[int, typer.Option(min=1, help="Test strokes per policy.")] = 500,
+    group: Annotated[
+        str, typer.Option(help="Simulation group of the pre-training, W-nx-ny-nz.")
+    ] = "100-2-2-2",
+    episodes: Annotated[int, typer.Option(min=1, help="Pre-training episodes.")] = 50_000,
+    train_config: Annotated[
+        Path | None,
+        typer.Option(help="JSON of TrainConfig fields to change for the pre-training."),
+    ] = None,
+    finetune_config: Annotated[
+        Path | None, typer.Option(help="JSON of FinetuneConfig fields.")
+    ] = None,
+    params: Annotated[
+        Path | None, typer.Option(help="BallParams JSON of the simulation and the planners.")
+    ] = None,
+) -> None:
+    """Pre-train, fine-train online in the stand-in world, compare five policies, report."""
+    try:
+        fields = {}
+        if train_config is not None:
+            fields["train_overrides"] = read_json_object(train_config)
+        if finetune_config is not None:
+            fields["finetune"] = read_json_object(finetune_config)
+        config = RealWorldStudyConfig(
+            strokes=strokes,
+            stroke_batch=stroke_batch,
+            test_strokes=test_strokes,
+            seed=seed,
+            group=group,
+            episodes=episodes,
+            **fields,
+        )
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc)) from exc
+    ball = load_params(params)
+    command = "spinback realworld " + shlex.join(sys.argv[2:]) if len(sys.argv) > 1 else ""
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+    ) as bar:
+        tasks: dict[str, int] = {}
+        labels = {
+            "pretrain": "pre-training (episodes)",
+            "evaluate": "policies evaluated",
+            "finetune": "real strokes",
+        }
+
+        def progress(event: str, done: int, total: int) -> None:
+            if event not in tasks:
+                tasks[event] = bar.add_task(labels.get(event, event), total=total)
+            bar.update(tasks[event], completed=done, total=total)
+
+        try:
+            payload = run_realworld(
+                out, config, checkpoint=checkpoint, params=ball, command=command, progress=progress
+            )
+        except ValueError as exc:
+            raise typer.BadParameter(str(exc)) from exc
+    console.print(results_table(payload["results"], title="spinback realworld: test strokes"))
+    curve = " → ".join(f"{c['strokes']}: {100 * c['eta']:.1f} %" for c in payload["learning_curve"])
+    console.print(f"learning curve (real strokes: test η): {curve}")
+    target = payload["run"]["target"]
+    console.print(
+        f"target η ≥ {100 * target['eta']:.0f} % within {target['strokes']} strokes: "
+        f"{'met' if target['met'] else 'not met'}"
+    )
+    console.print(f"report: {out / 'report.md'}   results: {out / 'results.json'}")

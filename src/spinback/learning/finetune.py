@@ -1,0 +1,703 @@
+"""Fine-training a pre-trained policy from logged strokes (§V of the paper), offline and online.
+
+A lab that has pre-trained a policy in simulation (:func:`spinback.learning.train.train`) plays
+it at the table, logs every stroke (:mod:`spinback.reality.strokes`) and fine-trains on the log.
+Each logged stroke becomes one transition of the one-step problem:
+
+* **state**: the frozen encoder's LSTM state of the logged observed positions (the same
+  :func:`~spinback.learning.encoder.normalise_positions` → LSTM path as in training);
+* **action**: the spin the policy computed the stroke for (the log's ``spin_x..z``), divided by
+  the run's spin bound: the actor's tanh output, as in the replay buffer of training;
+* **reward**: Eq. (24) of the measured landing point and net-crossing height
+  (:func:`spinback.reality.reward_from_log`), −1 for a failure.
+
+The update is the agent's own (:meth:`spinback.learning.agent.Agent.update`): the twin critics
+regress Q(s, a) on the reward, and the actor (every ``policy_delay``-th step) ascends
+min(Q₁, Q₂)(s, π(s)). The critics start from the pre-trained ones (``checkpoint.pt`` of the run),
+the actor from the deployed one (``policy.pt``); both optimisers start afresh at the fine-tuning
+learning rate.
+
+**Which strokes can be credited.** Only strokes that this run's deploy function made from the
+logged spin: the reward belongs to (state, action) only if the command came from
+deploy(encoder's hitting-plane estimate, spin). A log without spin (a policy that reports none)
+is refused; so is a log whose commands differ from what this run's deploy function makes of
+the logged spin (strokes of the fit policy, or of a policy with another encoder), and one
+recorded with another frame interval, frame count or hitting plane than the encoder's.
+
+**The encoder stays frozen** (:attr:`FinetuneConfig.freeze_encoder`, the only supported value).
+The log has no ground truth to supervise it, and the same LSTM state feeds the head whose
+hitting-plane estimate the deploy function strokes with: moving the LSTM would change the
+commands behind every logged reward.
+
+:func:`finetune_online` is the loop against the stand-in world: play a batch of strokes with the
+current policy plus exploration noise, log them, fine-train on all strokes so far, repeat.
+
+Run folder written by :func:`finetune` (all paths inside it; atomic writes)::
+
+    config.json  params.json   the pre-trained run's TrainConfig and BallParams (copied)
+    encoder.pt                 the (unchanged) encoder
+    policy.pt                  encoder + fine-tuned actor: what DrlPolicy.load reads
+    checkpoint.pt              actor, critics and optimisers (format "finetune-1"), so that a
+                               fine-tuned folder can be fine-tuned again
+    finetune_log.csv           critic loss and actor Q during the updates
+    finetune.json              the FinetuneConfig, the strokes used and the critics' fit
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from spinback.control.types import HitState, StrokeDecision, StrokeRequest
+from spinback.learning.agent import ACTION_SIZE, Agent, ReplayBuffer
+from spinback.learning.config import TrainConfig
+from spinback.learning.encoder import normalise_positions
+from spinback.learning.nets import torch_threads
+from spinback.learning.policy import ENCODER_FILE, POLICY_FILE, DrlPolicy, deploy, load_state
+from spinback.learning.train import _save_torch
+from spinback.physics import BallParams
+from spinback.physics._io import atomic_write_text
+from spinback.reality.strokes import StrokeLog, reward_from_log, write_strokes
+from spinback.reality.world import RealWorld
+
+__all__ = [
+    "CHECKPOINT_FORMAT",
+    "ExploringPolicy",
+    "FinetuneConfig",
+    "FinetuneResult",
+    "OnlineResult",
+    "OnlineRound",
+    "Transitions",
+    "finetune",
+    "finetune_online",
+    "transitions_from_log",
+]
+
+#: The ``format`` of a fine-tuned folder's checkpoint.pt (``train`` refuses to resume it).
+CHECKPOINT_FORMAT = "finetune-1"
+_TRAIN_CHECKPOINT = "checkpoint.pt"
+_INFO = "finetune.json"
+_LOG = "finetune_log.csv"
+_STROKES = "strokes.csv"
+_CURVE = "learning_curve.csv"
+#: Every file :func:`finetune` writes (an output folder holding only these is replaced).
+_FILES = frozenset(
+    ("config.json", "params.json", ENCODER_FILE, POLICY_FILE, _TRAIN_CHECKPOINT, _LOG, _INFO)
+)
+#: Spawn key of the fine-tuning streams (training uses 5, evaluation 7).
+_FINETUNE_STREAM = 11
+#: m/s and unit-normal tolerance of the logged command against this run's deploy function.
+_COMMAND_TOL = 1e-6
+_SPIN_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class FinetuneConfig:
+    """Hyperparameters of fine-training (saved in ``finetune.json``).
+
+    The network sizes, spin bound, policy delay and the deploy function's planner and solver
+    come from the pre-trained run's :class:`~spinback.learning.config.TrainConfig`.
+    """
+
+    updates: int = 1_000
+    """Critic steps over the logged strokes (the actor steps every ``policy_delay``-th)."""
+    batch_size: int = 64
+    """Minibatch size, strokes drawn uniformly with replacement from the log."""
+    lr: float = 1e-3
+    """Adam learning rate of actor and critics (the paper's 0.001; fresh optimisers with the
+    run's betas)."""
+    freeze_encoder: bool = True
+    """Keep the encoder as pre-trained (module docstring); ``False`` is refused."""
+    exploration_noise: float = 0.1
+    """Online loop: std of the Gaussian noise on the actor's tanh output (units of the spin
+    bound) while playing strokes; clipped to the box."""
+    log_every: int = 50
+    """Updates per row of ``finetune_log.csv`` (mean losses over those updates)."""
+
+    def __post_init__(self) -> None:
+        for name in ("updates", "batch_size", "log_every"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"FinetuneConfig.{name} must be a positive integer, got {value!r}")
+        for name in ("lr", "exploration_noise"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError(f"FinetuneConfig.{name} must be a number, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        if not (math.isfinite(self.lr) and self.lr > 0):
+            raise ValueError(f"FinetuneConfig.lr must be positive, got {self.lr!r}")
+        if not (math.isfinite(self.exploration_noise) and self.exploration_noise >= 0):
+            raise ValueError(
+                "FinetuneConfig.exploration_noise must be non-negative, got "
+                f"{self.exploration_noise!r}"
+            )
+        if self.freeze_encoder is not True:
+            raise ValueError(
+                "FinetuneConfig.freeze_encoder must be True: the log holds no ground truth for "
+                "the encoder, and moving its LSTM would change the commands behind every logged "
+                f"reward (got {self.freeze_encoder!r})"
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a JSON-ready dict."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> FinetuneConfig:
+        """Build from a dict, rejecting unknown keys; missing keys keep their defaults."""
+        if not isinstance(data, dict):
+            raise ValueError(f"FinetuneConfig data must be a JSON object, got {data!r}")
+        unknown = sorted(set(data) - {f.name for f in dataclasses.fields(cls)})
+        if unknown:
+            raise ValueError(f"unknown FinetuneConfig field(s): {', '.join(unknown)}")
+        return cls(**data)
+
+
+# ----------------------------------------------------------------------------------------------
+# The pre-trained run and the transitions of a log
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class _Run:
+    """What fine-training reads from a run folder."""
+
+    config: TrainConfig
+    params: BallParams
+    policy: DrlPolicy
+    critics: tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]
+    meta: str  # policy.pt's meta (hitting plane, frame interval, frame count), kept verbatim
+
+
+def _load_run(run_dir: Path, params: BallParams | None) -> _Run:
+    policy = DrlPolicy.load(run_dir, params=params)  # checks config.json and policy.pt
+    ckpt_path = run_dir / _TRAIN_CHECKPOINT
+    if not ckpt_path.is_file():
+        raise ValueError(
+            f"{run_dir} has no {_TRAIN_CHECKPOINT}: fine-training needs the run's critics"
+        )
+    ckpt = load_state(ckpt_path)
+    agent = ckpt.get("agent") if isinstance(ckpt, dict) else None
+    if not isinstance(agent, dict) or not {"critic1", "critic2"} <= set(agent):
+        raise ValueError(f"{ckpt_path} holds no critics (not a spinback training checkpoint)")
+    saved = load_state(run_dir / POLICY_FILE)
+    return _Run(
+        config=TrainConfig.load(run_dir / "config.json"),
+        params=policy.params,
+        policy=policy,
+        critics=(agent["critic1"], agent["critic2"]),
+        meta=str(saved["meta"]),
+    )
+
+
+@dataclass(frozen=True)
+class Transitions:
+    """The logged strokes as one-step transitions of the agent.
+
+    Attributes:
+        states: (N, state_size) float32, the encoder's LSTM states.
+        actions: (N, 3) in [−1, 1], the logged spin over the spin bound.
+        rewards: (N,) Eq. (24) of the measured outcome.
+    """
+
+    states: torch.Tensor
+    actions: np.ndarray
+    rewards: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.rewards.shape[0])
+
+    def buffer(self) -> ReplayBuffer:
+        """A replay buffer holding exactly these transitions."""
+        buf = ReplayBuffer(max(len(self), 1), int(self.states.shape[1]))
+        buf.add(self.states, self.actions, self.rewards)
+        return buf
+
+
+def _joined(strokes: StrokeLog | Sequence[StrokeLog]) -> StrokeLog:
+    if isinstance(strokes, StrokeLog):
+        log = strokes
+    else:
+        logs = list(strokes)
+        if not logs or not all(isinstance(x, StrokeLog) for x in logs):
+            raise ValueError("strokes must be a StrokeLog or a non-empty list of them")
+        log = logs[0] if len(logs) == 1 else StrokeLog.concatenate(logs)
+    if len(log) == 0:
+        raise ValueError("the stroke log is empty: nothing to fine-train on")
+    return log
+
+
+def _check_log(log: StrokeLog, policy: DrlPolicy) -> None:
+    """Refuse strokes that cannot be credited to this policy's (state, spin) (module docstring)."""
+    if not log.has_spin.all():
+        missing = np.flatnonzero(~log.has_spin)
+        what = "has no spin columns" if not log.has_spin.any() else "lacks the spin"
+        raise ValueError(
+            f"the stroke log {what} ({missing.size} of {len(log)} strokes, first stroke id "
+            f"{int(log.stroke[missing[0]])}): strokes not taken by a DRL policy cannot be "
+            "credited to a spin action"
+        )
+    if log.n_points != policy.n_points:
+        raise ValueError(
+            f"the stroke log has {log.n_points} frames per stroke, the encoder was trained on "
+            f"{policy.n_points}"
+        )
+    obs_dt = log.obs_dt
+    if not math.isclose(obs_dt, policy.obs_dt, rel_tol=1e-6):
+        raise ValueError(
+            f"the stroke log's frames are {obs_dt:.6g} s apart, the encoder was trained at "
+            f"{policy.obs_dt:.6g} s"
+        )
+    y_hit = np.unique(log.y_hit)
+    if y_hit.size != 1 or not math.isclose(float(y_hit[0]), policy.y_hit, rel_tol=1e-9):
+        raise ValueError(
+            f"the stroke log's hitting plane {y_hit.tolist()} m differs from the policy's "
+            f"{policy.y_hit!r} m"
+        )
+    over = np.abs(log.spin) > policy.spin_bound * (1.0 + _SPIN_TOL)
+    if over.any():
+        i = int(np.flatnonzero(over.any(axis=1))[0])
+        raise ValueError(
+            f"stroke id {int(log.stroke[i])}: spin {log.spin[i].tolist()} rad/s is outside the "
+            f"actor's range ±{policy.spin_bound!r} rad/s: not a stroke of this policy"
+        )
+
+
+def _check_commands(log: StrokeLog, policy: DrlPolicy, hit: HitState) -> None:
+    """The logged commands must be this run's deploy function of the logged spin.
+
+    Args:
+        log: the strokes.
+        policy: the pre-trained policy.
+        hit: the encoder's hitting-plane estimate of the logged observations.
+    """
+    command = deploy(
+        hit,
+        log.spin,
+        log.target,
+        log.net_height,
+        policy.params,
+        planner=policy.planner,
+        solver=policy.solver,
+    )
+    feasible = np.asarray(command.feasible, dtype=bool)
+    swung = log.feasible
+    bad = feasible != swung
+    both = feasible & swung
+    dv = np.linalg.norm(np.asarray(command.velocity) - log.racket_velocity, axis=1)
+    dn = np.linalg.norm(np.asarray(command.normal) - log.racket_normal, axis=1)
+    bad |= both & ((dv > _COMMAND_TOL) | (dn > _COMMAND_TOL))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(
+            f"{int(bad.sum())} of {len(log)} logged strokes (first: stroke id "
+            f"{int(log.stroke[i])}, racket velocity off by {dv[i]:.3g} m/s) were not made by "
+            "this run's deploy function from the logged spin; fine-train the run that played "
+            "them (with the ball parameters it planned with)"
+        )
+
+
+def transitions_from_log(
+    strokes: StrokeLog | Sequence[StrokeLog],
+    policy: DrlPolicy,
+    *,
+    check_commands: bool = True,
+) -> Transitions:
+    """The (state, action, reward) of every logged stroke for ``policy`` (module docstring).
+
+    Args:
+        strokes: one log or several (joined; stroke ids must be unique).
+        policy: the pre-trained policy (its encoder, spin bound and deploy function).
+        check_commands: verify that every logged command is the policy's deploy function of
+            the logged spin.
+
+    Raises:
+        ValueError: an empty log, a log without spin, frames or hitting plane unlike the
+            encoder's, or commands this policy did not make.
+    """
+    log = _joined(strokes)
+    _check_log(log, policy)
+    x = normalise_positions(log.positions, log.obs_dt)
+    with torch_threads(1):
+        states, hit = policy.encoder.encode(x, policy.y_hit)
+    if check_commands:
+        _check_commands(log, policy, hit)
+    return Transitions(
+        states=states.float(),
+        actions=np.asarray(log.spin, dtype=np.float64) / policy.spin_bound,
+        rewards=reward_from_log(log),
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# Offline fine-training
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FinetuneResult:
+    """Summary of one fine-training (also in ``finetune.json``).
+
+    Attributes:
+        run_dir: the new run folder.
+        strokes: logged strokes trained on.
+        success: fraction of them that succeeded.
+        mean_reward: their mean reward.
+        critic_mse_before: mean over both critics of (Q(s, a) − r)² on the logged strokes,
+            before fine-training.
+        critic_mse_after: the same after.
+        actor_q_before: mean min(Q₁, Q₂)(s, π(s)) on the logged states, before (pre-trained
+            actor and critics).
+        actor_q_after: the same after.
+        wall_s: seconds.
+    """
+
+    run_dir: Path
+    strokes: int
+    success: float
+    mean_reward: float
+    critic_mse_before: float
+    critic_mse_after: float
+    actor_q_before: float
+    actor_q_after: float
+    wall_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {**dataclasses.asdict(self), "run_dir": str(self.run_dir)}
+
+
+@torch.no_grad()
+def _fit(agent: Agent, data: Transitions) -> tuple[float, float]:
+    """(critic MSE on the logged rewards, mean min-Q of the actor's actions) on ``data``."""
+    s = data.states
+    a = torch.as_tensor(data.actions, dtype=torch.float32)
+    r = torch.as_tensor(data.rewards, dtype=torch.float32)
+    mse = 0.5 * (
+        float(((agent.critic1(s, a) - r) ** 2).mean())
+        + float(((agent.critic2(s, a) - r) ** 2).mean())
+    )
+    pi = agent.actor(s)
+    q = torch.minimum(agent.critic1(s, pi), agent.critic2(s, pi))
+    return mse, float(q.mean())
+
+
+def _update(
+    run: _Run,
+    data: Transitions,
+    config: FinetuneConfig,
+    replay_seq: np.random.SeedSequence,
+    init_seq: np.random.SeedSequence,
+) -> tuple[Agent, list[tuple[int, float, float]], tuple[float, float], tuple[float, float]]:
+    """The agent (pre-trained actor and critics, fresh optimisers) after ``config.updates``
+    steps of :meth:`Agent.update` on ``data``; the log rows; the fit before and after."""
+    agent_config = run.config.replace(lr=config.lr, batch_size=config.batch_size)
+    seed_init = int(init_seq.generate_state(1, dtype=np.uint64)[0] >> 1)
+    agent = Agent(
+        run.policy.encoder.state_size, agent_config, torch.Generator().manual_seed(seed_init)
+    )
+    agent.actor.load_state_dict(run.policy.actor.state_dict())
+    agent.critic1.load_state_dict(run.critics[0])
+    agent.critic2.load_state_dict(run.critics[1])
+    before = _fit(agent, data)
+    buffer = data.buffer()
+    rng = np.random.default_rng(replay_seq)
+    rows: list[tuple[int, float, float]] = []
+    losses: list[float] = []
+    qs: list[float] = []
+    for step in range(1, config.updates + 1):
+        info = agent.update(buffer, rng)
+        losses.append(info["critic_loss"])
+        if "actor_q" in info:
+            qs.append(info["actor_q"])
+        if step % config.log_every == 0 or step == config.updates:
+            rows.append((step, float(np.mean(losses)), float(np.mean(qs)) if qs else math.nan))
+            losses, qs = [], []
+    agent.actor.eval()
+    return agent, rows, before, _fit(agent, data)
+
+
+def _prepare_out(out_dir: Path, run_dir: Path) -> None:
+    """Create ``out_dir``; refuse the source run itself or a folder holding something else."""
+    if out_dir.exists() and run_dir.exists() and out_dir.resolve() == run_dir.resolve():
+        raise ValueError(f"the output folder {out_dir} is the pre-trained run itself")
+    if out_dir.exists():
+        if not out_dir.is_dir():
+            raise ValueError(f"{out_dir} exists and is not a folder")
+        foreign = sorted(p.name for p in out_dir.iterdir() if p.name not in _FILES)
+        if foreign:
+            raise ValueError(
+                f"{out_dir} holds files that are not a fine-tuning's ({', '.join(foreign)}); "
+                "choose another --out"
+            )
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+
+def _streams(seed: int, n: int) -> list[np.random.SeedSequence]:
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    return np.random.SeedSequence(seed, spawn_key=(_FINETUNE_STREAM,)).spawn(n)
+
+
+def finetune(
+    run_dir: str | Path,
+    strokes: StrokeLog | Sequence[StrokeLog],
+    out_dir: str | Path,
+    *,
+    config: FinetuneConfig | None = None,
+    seed: int = 0,
+    params: BallParams | None = None,
+) -> FinetuneResult:
+    """Fine-train a run's actor and critics on logged strokes; write a new run folder.
+
+    Args:
+        run_dir: a finished ``spinback train`` run (or an earlier fine-tuned folder).
+        strokes: the logged strokes (one log or several).
+        out_dir: the new run folder (created; an earlier fine-tuning there is replaced).
+        config: fine-tuning hyperparameters.
+        seed: seeds the replay minibatches (same seed and data, same weights).
+        params: ball parameters the deploy function plans with (default: the run's own).
+
+    Returns:
+        The summary; ``DrlPolicy.load(out_dir)`` gives the fine-tuned policy.
+
+    Raises:
+        ValueError: not a run folder, bad output folder, or strokes that cannot be credited
+            (:func:`transitions_from_log`).
+    """
+    t0 = time.perf_counter()
+    config = config or FinetuneConfig()
+    run_dir, out_dir = Path(run_dir), Path(out_dir)
+    replay_seq, init_seq = _streams(seed, 2)
+    run = _load_run(run_dir, params)
+    log = _joined(strokes)
+    data = transitions_from_log(log, run.policy)
+    _prepare_out(out_dir, run_dir)
+    # One torch thread for the tiny networks; set after the flights above, which reset it.
+    with torch_threads(1):
+        agent, rows, (mse_before, q_before), (mse_after, q_after) = _update(
+            run, data, config, replay_seq, init_seq
+        )
+
+    encoder_state = run.policy.encoder.state_dict()
+    run.config.save(out_dir / "config.json")
+    run.params.save(out_dir / "params.json")
+    _save_torch(out_dir / ENCODER_FILE, {"encoder": encoder_state})
+    _save_torch(
+        out_dir / _TRAIN_CHECKPOINT,
+        {"format": CHECKPOINT_FORMAT, "agent": agent.state_dict(), "strokes": len(log)},
+    )
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(("update", "critic_loss", "actor_q"))
+    writer.writerows([(u, format(c, ".9g"), format(q, ".9g")) for u, c, q in rows])
+    atomic_write_text(out_dir / _LOG, text.getvalue())
+    _save_torch(
+        out_dir / POLICY_FILE,
+        {"encoder": encoder_state, "actor": agent.actor.state_dict(), "meta": run.meta},
+    )
+    result = FinetuneResult(
+        run_dir=out_dir,
+        strokes=len(log),
+        success=float(np.mean(log.success)),
+        mean_reward=float(np.mean(data.rewards)),
+        critic_mse_before=mse_before,
+        critic_mse_after=mse_after,
+        actor_q_before=q_before,
+        actor_q_after=q_after,
+        wall_s=time.perf_counter() - t0,
+    )
+    info = {
+        "config": config.to_dict(),
+        "seed": seed,
+        "source_run": str(run_dir),
+        "stroke_ids": [int(log.stroke.min()), int(log.stroke.max())],
+        "result": result.to_dict(),
+    }
+    atomic_write_text(out_dir / _INFO, json.dumps(info, indent=2) + "\n")
+    return result
+
+
+# ----------------------------------------------------------------------------------------------
+# Online: play, log, fine-train, repeat
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class ExploringPolicy:
+    """A DRL policy whose spin carries Gaussian exploration noise (the training's explore).
+
+    Attributes:
+        policy: the policy to explore around.
+        noise: std of the noise on the actor's tanh output (units of the spin bound).
+        rng: draws the noise (3 standard normals per ball, in ball order).
+    """
+
+    policy: DrlPolicy
+    noise: float
+    rng: np.random.Generator
+    name: str = "drl-exploring"
+
+    def decide(self, request: StrokeRequest) -> StrokeDecision:
+        """The policy's stroke for a spin of clip(π(s) + noise·ξ, −1, 1) × bound."""
+        _, hit = self.policy.estimate(request)
+        bound = self.policy.spin_bound
+        action = hit.w / bound + self.noise * self.rng.standard_normal((len(hit), ACTION_SIZE))
+        spin = np.clip(action, -1.0, 1.0) * bound
+        hit = dataclasses.replace(hit, w=spin)
+        command = deploy(
+            hit,
+            spin,
+            request.target,
+            request.net_height,
+            self.policy.params,
+            planner=self.policy.planner,
+            solver=self.policy.solver,
+        )
+        return StrokeDecision(command=command, hit_estimate=hit, spin_estimate=spin.copy())
+
+
+@dataclass(frozen=True)
+class OnlineRound:
+    """One round of the online loop.
+
+    Attributes:
+        strokes: real strokes used so far (after this round's batch).
+        batch_success: success rate of this round's (exploring) strokes.
+        batch_reward: their mean reward.
+        eta: η of the policy fine-tuned on all strokes so far, from ``evaluate`` (None when
+            no evaluator was given). Round 0 (strokes 0) is the pre-trained policy.
+        run_dir: that policy's run folder.
+    """
+
+    strokes: int
+    batch_success: float | None
+    batch_reward: float | None
+    eta: float | None
+    run_dir: Path
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {**dataclasses.asdict(self), "run_dir": str(self.run_dir)}
+
+
+@dataclass(frozen=True)
+class OnlineResult:
+    """The online loop's learning curve and its final policy.
+
+    Attributes:
+        rounds: round 0 (the pre-trained policy) then one per batch of strokes.
+        run_dir: the run folder of the final fine-tuned policy.
+        log: every stroke played (also ``out_dir/strokes.csv``).
+    """
+
+    rounds: tuple[OnlineRound, ...]
+    run_dir: Path
+    log: StrokeLog
+
+
+def _write_curve(path: Path, rounds: Sequence[OnlineRound]) -> None:
+    def num(x: float | None) -> str:
+        return "" if x is None else format(x, ".9g")
+
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(("strokes", "batch_success", "batch_reward", "eta", "run_dir"))
+    for r in rounds:
+        writer.writerow(
+            (r.strokes, num(r.batch_success), num(r.batch_reward), num(r.eta), r.run_dir.name)
+        )
+    atomic_write_text(path, text.getvalue())
+
+
+def finetune_online(
+    run_dir: str | Path,
+    world: RealWorld,
+    strokes: int,
+    out_dir: str | Path,
+    *,
+    stroke_batch: int = 50,
+    config: FinetuneConfig | None = None,
+    seed: int = 0,
+    params: BallParams | None = None,
+    evaluate: Callable[[DrlPolicy], float] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> OnlineResult:
+    """Play ``strokes`` real strokes in batches, fine-training on all of them after each batch.
+
+    Each round plays ``stroke_batch`` strokes (the last one cut to fit) with the current
+    policy and exploration noise, appends them to ``out_dir/strokes.csv`` (the stroke-log
+    format), and fine-trains the **pre-trained** run on all strokes so far into
+    ``out_dir/rounds/NN`` (so that the policy after n strokes depends only on those n strokes).
+    The curve (``out_dir/learning_curve.csv``) records after each round the strokes used and,
+    with ``evaluate``, the η of the new policy.
+
+    Args:
+        run_dir: the pre-trained run.
+        world: the stand-in world to play in.
+        strokes: total real strokes (the budget).
+        out_dir: the loop's folder (created).
+        stroke_batch: strokes per round.
+        config: fine-tuning hyperparameters (and the exploration noise).
+        seed: seeds the world's draws, the exploration and the fine-tunings.
+        params: ball parameters of the deploy function (default: the run's own).
+        evaluate: η of a policy on test balls (e.g. the study's), called for the pre-trained
+            policy and after every round.
+        progress: called with (strokes done, strokes) after every round.
+
+    Returns:
+        The learning curve and the final policy's folder.
+    """
+    for name, value in (("strokes", strokes), ("stroke_batch", stroke_batch)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    if not isinstance(world, RealWorld):
+        raise ValueError(f"world must be a RealWorld, got {world!r}")
+    config = config or FinetuneConfig()
+    run_dir, out_dir = Path(run_dir), Path(out_dir)
+    world_seq, explore_seq, tune_seq = _streams(seed, 3)
+    world_rng = np.random.default_rng(world_seq)
+    explore_rng = np.random.default_rng(explore_seq)
+    tune_seeds = [int(s) for s in tune_seq.generate_state(-(-strokes // stroke_batch))]
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    current = run_dir
+    policy = DrlPolicy.load(current, params=params)
+    rounds = [OnlineRound(0, None, None, evaluate(policy) if evaluate else None, current)]
+    logs: list[StrokeLog] = []
+    done = 0
+    for k, tune_seed in enumerate(tune_seeds, start=1):
+        n = min(stroke_batch, strokes - done)
+        explorer = ExploringPolicy(policy, config.exploration_noise, explore_rng)
+        batch, _ = world.play(explorer, n, world_rng, first_id=done)
+        logs.append(batch)
+        done += n
+        log = StrokeLog.concatenate(logs)
+        write_strokes(out_dir / _STROKES, log)
+        current = out_dir / "rounds" / f"{k:02d}"
+        finetune(run_dir, log, current, config=config, seed=tune_seed, params=params)
+        policy = DrlPolicy.load(current, params=params)
+        rounds.append(
+            OnlineRound(
+                strokes=done,
+                batch_success=float(np.mean(batch.success)),
+                batch_reward=float(np.mean(reward_from_log(batch))),
+                eta=evaluate(policy) if evaluate else None,
+                run_dir=current,
+            )
+        )
+        _write_curve(out_dir / _CURVE, rounds)
+        if progress is not None:
+            progress(done, strokes)
+    return OnlineResult(rounds=tuple(rounds), run_dir=current, log=StrokeLog.concatenate(logs))

@@ -1,0 +1,64 @@
+"""``spinback realworld`` through the CLI runner (a local app: main.py registers it separately)."""
+
+from __future__ import annotations
+
+import json
+
+import typer
+from typer.testing import CliRunner
+
+from spinback.cli import realworld as realworld_cli
+from spinback.experiments.realworld import POLICIES
+from tests.experiments.test_realworld import TINY_TRAIN
+
+app = typer.Typer()
+app.command("realworld")(realworld_cli.main)
+app.command("noop")(lambda: None)  # two commands, so that the command name is given as here
+
+
+def test_realworld_command_writes_the_study(tmp_path) -> None:
+    train_cfg = tmp_path / "train.json"
+    train_cfg.write_text(json.dumps(TINY_TRAIN))
+    tune_cfg = tmp_path / "tune.json"
+    tune_cfg.write_text(json.dumps({"updates": 40}))
+    out = tmp_path / "study"
+    args = [
+        "realworld",
+        "--strokes",
+        "20",
+        "--stroke-batch",
+        "10",
+        "--test-strokes",
+        "30",
+        "--episodes",
+        "200",
+        "--seed",
+        "1",
+        "--out",
+        str(out),
+        "--train-config",
+        str(train_cfg),
+        "--finetune-config",
+        str(tune_cfg),
+    ]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    data = json.loads((out / "results.json").read_text())
+    assert [r["policy"] for r in data["results"]] == list(POLICIES)
+    assert data["run"]["seed"] == 1 and data["run"]["finetune_config"]["updates"] == 40
+    assert [c["strokes"] for c in data["learning_curve"]] == [0, 10, 20]
+    assert "learning curve" in res.output and "target" in res.output
+    assert (out / "report.md").is_file()
+
+
+def test_realworld_command_refuses_bad_settings(tmp_path) -> None:
+    bad = tmp_path / "train.json"
+    bad.write_text(json.dumps({"group": "100-0-0-0"}))
+    res = CliRunner().invoke(
+        app, ["realworld", "--out", str(tmp_path / "s"), "--train-config", str(bad)]
+    )
+    assert res.exit_code != 0 and "may not set group" in " ".join(
+        res.output.replace("│", " ").split()
+    )
+    res = CliRunner().invoke(app, ["realworld", "--out", str(tmp_path / "s"), "--strokes", "0"])
+    assert res.exit_code != 0

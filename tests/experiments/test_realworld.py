@@ -1,0 +1,190 @@
+"""A tiny real-world study: results.json schema, the learning curve's consistency, the report's
+numbers, figures, separate test strokes, and bad settings."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from spinback.experiments.metrics import EpisodeErrors
+from spinback.experiments.realworld import (
+    POLICIES,
+    RealWorldStudyConfig,
+    figure_deviations,
+    run_realworld,
+    world_test_rng,
+)
+from spinback.physics import Failure
+from spinback.reality import RealWorld, read_strokes
+from tests.cli.test_evaluate import KEYS
+
+#: A small but real pre-training (the learner's reduced settings of the CLI tests).
+TINY_TRAIN = {
+    "encoder_samples": 1500,
+    "encoder_holdout": 200,
+    "encoder_steps": 60,
+    "encoder_head_steps": 60,
+    "episodes_per_batch": 100,
+    "updates_per_batch": 20,
+    "warmup_episodes": 100,
+    "log_window": 100,
+    "checkpoint_every": 100,
+}
+TINY = RealWorldStudyConfig(
+    strokes=30,
+    stroke_batch=15,
+    test_strokes=40,
+    episodes=200,
+    train_overrides=TINY_TRAIN,
+    finetune={"updates": 60, "batch_size": 32},
+)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("realworld") / "study"
+    events = []
+    payload = run_realworld(out, TINY, progress=lambda *e: events.append(e))
+    return out, payload, events
+
+
+def test_results_json_schema(study) -> None:
+    out, payload, events = study
+    data = json.loads((out / "results.json").read_text())
+    assert data == payload
+    run = data["run"]
+    assert {
+        "command",
+        "seed",
+        "strokes",
+        "test_strokes",
+        "wall_time_s",
+        "versions",
+        "target",
+    } <= set(run)
+    assert run["camera"]["rate_hz"] == 200.0 and run["train_config"]["group"] == "100-2-2-2"
+    assert [r["policy"] for r in data["results"]] == list(POLICIES)
+    for r in data["results"]:
+        assert set(r) == KEYS and r["episodes"] == 40 and r["group"] == "realworld"
+        assert 0.0 <= r["eta"] <= 1.0
+        assert sum(r["failures"].values()) == round(40 * (1 - r["eta"]))
+    by = {r["policy"]: r for r in data["results"]}
+    assert by["oracle"]["spin_error_std_rad_s"] == [0.0, 0.0, 0.0]  # it reads the truth
+    assert {e[0] for e in events} == {"pretrain", "evaluate", "finetune"}
+
+
+def test_learning_curve_is_consistent_with_the_table(study) -> None:
+    out, payload, _ = study
+    curve = payload["learning_curve"]
+    assert [c["strokes"] for c in curve] == [0, 15, 30]
+    by = {r["policy"]: r for r in payload["results"]}
+    # Round 0 is the pre-trained policy on the same test strokes: the very same η.
+    assert curve[0]["eta"] == by["drl-sim"]["eta"]
+    assert curve[-1]["eta"] == by["drl-finetuned"]["eta"]
+    assert curve[-1]["run_dir"] == "finetune/rounds/02"
+    target = payload["run"]["target"]
+    assert target["best_eta_within"] == max(c["eta"] for c in curve)
+    assert target["met"] == (target["best_eta_within"] >= 0.9)
+    log = read_strokes(out / "finetune" / "strokes.csv")
+    assert len(log) == 30 and log.has_spin.all()
+
+
+def test_diagnostics_reproduce_the_table(study) -> None:
+    """Fed its own estimate, the diagnosis strokes exactly the test strokes of the table."""
+    _, payload, _ = study
+    by = {r["policy"]: r for r in payload["results"]}
+    for name in ("drl-sim", "drl-finetuned"):
+        d = payload["diagnostics"][name]
+        assert d["eta_as_deployed"] == by[name]["eta"]
+        assert 0.0 <= d["eta_true_state"] <= 1.0 and d["position_error_mean_m"] > 0.0
+    # The encoder is frozen: the same hitting-plane errors before and after fine-tuning.
+    sim, tuned = payload["diagnostics"]["drl-sim"], payload["diagnostics"]["drl-finetuned"]
+    assert sim["position_error_mean_m"] == tuned["position_error_mean_m"]
+    assert sim["eta_true_spin"] == tuned["eta_true_spin"]
+
+
+def test_fine_tuning_strokes_are_not_the_test_strokes(study) -> None:
+    out, _, _ = study
+    log = read_strokes(out / "finetune" / "strokes.csv")
+    test = RealWorld().serve(40, world_test_rng(TINY.seed))
+    first = test.tasks.positions[:, 0]
+    logged = log.positions[:, 0]
+    both = np.isfinite(first).all(axis=1)[:, None] & np.isfinite(logged).all(axis=1)[None, :]
+    same = np.all(np.isclose(first[:, None], logged[None, :], atol=1e-9), axis=2) & both
+    assert not same.any()
+
+
+def test_report_holds_the_numbers_and_figures_exist(study) -> None:
+    out, payload, _ = study
+    report = (out / "report.md").read_text()
+    for r in payload["results"]:
+        assert f"| {r['policy']} | {100 * r['eta']:.1f} % |" in report
+    for paper in ("71.9 %", "16 %", "| 209 |", "| 72 |"):
+        assert paper in report
+    assert ("**Met.**" in report) == payload["run"]["target"]["met"]
+    assert "only fakes the spin" in report and "## What limits the DRL policy" in report
+    for c in payload["learning_curve"]:
+        assert f"| {c['strokes']} | {100 * c['eta']:.1f} % |" in report
+    figures = sorted((out / "figures").glob("*.png"))
+    assert {f.name for f in figures} == {
+        "deviations.png",
+        "learning_curve.png",
+        "errors_overlaid.png",
+    }
+    for f in figures:
+        assert f.stat().st_size > 5000 and f"figures/{f.name}" in report
+
+
+def test_rerun_with_other_settings_is_refused(study) -> None:
+    out, _, _ = study
+    with pytest.raises(ValueError, match="other settings"):
+        run_realworld(out, RealWorldStudyConfig(strokes=31, train_overrides=TINY_TRAIN))
+
+
+def test_checkpoint_with_another_camera_is_refused(tmp_path) -> None:
+    from spinback.learning.config import TrainConfig
+    from spinback.learning.train import train
+
+    run = tmp_path / "run8ms"  # trained with the environment's 8 ms frames
+    train(TrainConfig.from_dict({**TINY_TRAIN, "episodes": 100}), run)
+    with pytest.raises(ValueError, match=r"0\.008 s apart; the world's camera gives 20 frames"):
+        run_realworld(tmp_path / "study", TINY, checkpoint=run)
+
+
+def test_bad_settings() -> None:
+    with pytest.raises(ValueError, match=r"RealWorldStudyConfig\.strokes"):
+        RealWorldStudyConfig(strokes=0)
+    with pytest.raises(ValueError, match="may not set group"):
+        RealWorldStudyConfig(train_overrides={"group": "100-0-0-0"})
+    with pytest.raises(ValueError, match="unknown TrainConfig field"):
+        RealWorldStudyConfig(train_overrides={"epizodes": 3})
+    with pytest.raises(ValueError, match="unknown FinetuneConfig field"):
+        RealWorldStudyConfig(finetune={"updatez": 3})
+    with pytest.raises(ValueError, match="group"):
+        RealWorldStudyConfig(group="fast")
+
+
+def test_deviation_figure_with_a_policy_that_never_lands_in(tmp_path) -> None:
+    n = 20
+    rng = np.random.default_rng(0)
+    good = EpisodeErrors(
+        success=np.ones(n, dtype=bool),
+        failure=np.zeros(n, dtype=np.int8),
+        landing_error=rng.normal(0, 0.1, (n, 2)),
+        net_height_error=rng.normal(0, 0.05, n),
+        reward=np.zeros(n),
+        spin_error=None,
+    )
+    bad = EpisodeErrors(
+        success=np.zeros(n, dtype=bool),
+        failure=np.full(n, int(Failure.NET), dtype=np.int8),
+        landing_error=np.zeros((n, 2)),
+        net_height_error=np.zeros(n),
+        reward=-np.ones(n),
+        spin_error=None,
+    )
+    path = tmp_path / "dev.png"
+    figure_deviations({"fit": good, "traditional": bad}, path)
+    assert path.stat().st_size > 5000
