@@ -42,6 +42,12 @@ app.command("validate")(validate.main)
 from spinback.cli import train  # noqa: E402
 
 app.command("train")(train.main)
+from spinback.cli import finetune  # noqa: E402
+
+app.command("finetune")(finetune.main)
+from spinback.cli import realworld  # noqa: E402
+
+app.command("realworld")(realworld.main)
 
 
 def main() -> None:  # pragma: no cover - console entry point

@@ -34,8 +34,7 @@ import io
 import json
 import math
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -152,11 +151,20 @@ class RealWorldStudyConfig:
         self.train_config()  # validates the overrides (names the bad field)
         self.finetune_config()
 
-    def train_config(self):
-        """The pre-training's :class:`~spinback.learning.config.TrainConfig` (random targets,
-        as the world sets them)."""
+    def train_config(self, world: RealWorld | None = None):
+        """The pre-training's :class:`~spinback.learning.config.TrainConfig`: random targets
+        and, given the world, its camera (interval, frames, drops, latency)."""
         from spinback.learning.config import TrainConfig  # torch is imported only here
 
+        camera = {}
+        if world is not None:
+            cam = world.config.camera
+            camera = {
+                "obs_interval": cam.interval,
+                "n_points": cam.n_points,
+                "drop_prob": cam.drop_prob,
+                "latency": cam.latency,
+            }
         return TrainConfig.from_dict(
             {
                 **self.train_overrides,
@@ -164,6 +172,7 @@ class RealWorldStudyConfig:
                 "episodes": self.episodes,
                 "seed": self.seed,
                 "target_mode": "random",
+                **camera,
             }
         )
 
@@ -205,38 +214,6 @@ def errors_of(result: RealResult) -> EpisodeErrors:
 # ----------------------------------------------------------------------------------------------
 
 
-@contextmanager
-def _world_camera(world: RealWorld) -> Iterator[None]:
-    """Let :func:`spinback.learning.train.train` simulate the world's camera.
-
-    ``TrainConfig`` has no camera fields yet: ``train`` observes through ``task_config``'s
-    environment defaults (8 ms frames, no drops, no latency), which the world's 200 Hz camera
-    does not match, and :class:`~spinback.learning.policy.DrlPolicy` rightly refuses a frame
-    interval it was not trained on. Until the learner takes the camera in its config, its
-    ``task_config`` is wrapped for the duration of the call: the same setting with the
-    camera's interval, frame count, drop rate and latency. (The group carries the noise.)
-    """
-    import spinback.learning.train as train_module  # torch is imported only here
-
-    original = train_module.task_config
-    cam = world.config.camera
-
-    def task_config(config):
-        return dataclasses.replace(
-            original(config),
-            obs_interval=cam.interval,
-            n_points=cam.n_points,
-            drop_prob=cam.drop_prob,
-            latency=cam.latency,
-        )
-
-    train_module.task_config = task_config
-    try:
-        yield
-    finally:
-        train_module.task_config = original
-
-
 def _pretrain(
     out: Path, config: RealWorldStudyConfig, world: RealWorld, params: BallParams, progress
 ) -> tuple[Path, float]:
@@ -248,8 +225,7 @@ def _pretrain(
 
     t0 = time.perf_counter()
     run_dir = out / "pretrain"
-    with _world_camera(world):
-        train(config.train_config(), run_dir, params=params, progress=on_train)
+    train(config.train_config(world), run_dir, params=params, progress=on_train)
     return run_dir, time.perf_counter() - t0
 
 
@@ -746,7 +722,7 @@ def run_realworld(
         "group": config.group,
         "episodes": config.episodes if checkpoint is None else None,
         "checkpoint": None if checkpoint is None else str(checkpoint),
-        "train_config": config.train_config().to_dict() if checkpoint is None else None,
+        "train_config": config.train_config(world).to_dict() if checkpoint is None else None,
         "finetune_config": config.finetune_config().to_dict(),
         "camera": dataclasses.asdict(world.config.camera),
         "params": params.to_dict(),

@@ -64,6 +64,15 @@ class TrainConfig:
     height 0.30 m (as :class:`~spinback.env.TaskConfig`'s default, which ``evaluate`` uses);
     ``"random"``: per-ball targets of physics.md §4. The actor does not see the target, so the
     parabolic planner's drag-absorbing relative spin is only learnable for a fixed target."""
+    obs_interval: float = 0.008
+    """s, interval between the observed positions (the paper's 8 ms; 0.005 for a 200 Hz
+    camera). The trained policy accepts only observations at this interval."""
+    n_points: int = 20
+    """Observed positions per ball (the paper: 20)."""
+    drop_prob: float = 0.0
+    """Probability that a camera frame is dropped (a NaN row) during training."""
+    latency: float = 0.0
+    """s, camera latency during training (frame k is taken at latency + k·obs_interval)."""
     seed: int = 0
     """Run seed: every random number (data, initial weights, exploration, replay sampling)
     comes from ``numpy.random.SeedSequence(seed)`` through its own spawned stream."""
@@ -159,6 +168,7 @@ class TrainConfig:
             "encoder_holdout",
             "encoder_batch",
             "episodes_per_batch",
+            "n_points",
             "batch_size",
             "buffer_size",
             "policy_delay",
@@ -181,14 +191,14 @@ class TrainConfig:
                 raise ValueError(
                     f"TrainConfig.{name} must be one or more positive integers, got {widths!r}"
                 )
-        for name in ("encoder_lr", "lr", "spin_bound_factor"):
+        for name in ("encoder_lr", "lr", "spin_bound_factor", "obs_interval"):
             if getattr(self, name) <= 0:
                 raise ValueError(
                     f"TrainConfig.{name} must be positive, got {getattr(self, name)!r}"
                 )
         if len(self.betas) != 2 or not all(0.0 <= b < 1.0 for b in self.betas):
             raise ValueError(f"TrainConfig.betas must be two numbers in [0, 1), got {self.betas!r}")
-        for name in ("exploration_noise", "exploration_noise_final"):
+        for name in ("exploration_noise", "exploration_noise_final", "drop_prob", "latency"):
             if getattr(self, name) < 0:
                 raise ValueError(
                     f"TrainConfig.{name} must be non-negative, got {getattr(self, name)!r}"

@@ -120,8 +120,16 @@ class TrainResult:
 
 
 def task_config(config: TrainConfig) -> TaskConfig:
-    """The environment setting of a training run (the env's defaults, the run's group/targets)."""
-    return TaskConfig(group=config.group, target_mode=config.target_mode)  # type: ignore[arg-type]
+    """The environment setting of a training run (the env's defaults, the run's group, targets
+    and camera)."""
+    return TaskConfig(
+        group=config.group,
+        target_mode=config.target_mode,  # type: ignore[arg-type]
+        obs_interval=config.obs_interval,
+        n_points=config.n_points,
+        drop_prob=config.drop_prob,
+        latency=config.latency,
+    )
 
 
 def _streams(seed: int) -> dict[str, np.random.SeedSequence]:
