@@ -51,7 +51,7 @@ from spinback.control.types import Policy
 from spinback.env.groups import parse_group
 from spinback.experiments.metrics import FAILURE_NAMES, EpisodeErrors, summarize
 from spinback.experiments.report import figure_errors
-from spinback.experiments.reproduce import _machine, _versions
+from spinback.experiments.reproduce import machine_description, software_versions
 from spinback.physics import BallParams
 from spinback.physics._io import atomic_write_bytes, atomic_write_text
 from spinback.reality.world import RealResult, RealWorld
@@ -736,8 +736,8 @@ def run_realworld(
         "paper": PAPER_REAL,
         "wall_time_s": time.perf_counter() - t0,
         "pretrain_time_s": pretrain_time,
-        "machine": _machine(),
-        "versions": _versions(),
+        "machine": machine_description(),
+        "versions": software_versions(),
     }
     # allow_nan=False: a NaN anywhere is a bug to surface, not a value to write.
     text = json.dumps(

@@ -95,7 +95,7 @@ class StudyConfig:
         )
 
 
-def _versions() -> dict[str, str]:
+def software_versions() -> dict[str, str]:
     out = {}
     for name in ("spinback", "numpy", "scipy", "numba", "torch"):
         try:
@@ -105,7 +105,7 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def _machine() -> str:
+def machine_description() -> str:
     return (
         f"{platform.machine()}, {os.cpu_count()} CPU(s), {platform.system()} {platform.release()}"
     )
@@ -266,8 +266,8 @@ def run_study(
         "groups": list(config.groups),
         "wall_time_s": time.perf_counter() - t0,
         "training_time_s": training_time,
-        "machine": _machine(),
-        "versions": _versions(),
+        "machine": machine_description(),
+        "versions": software_versions(),
         "params": params.to_dict(),
     }
     atomic_write_text(

@@ -64,8 +64,14 @@ from spinback.learning.agent import ACTION_SIZE, Agent, ReplayBuffer
 from spinback.learning.config import TrainConfig
 from spinback.learning.encoder import normalise_positions
 from spinback.learning.nets import torch_threads
-from spinback.learning.policy import ENCODER_FILE, POLICY_FILE, DrlPolicy, deploy, load_state
-from spinback.learning.train import _save_torch
+from spinback.learning.policy import (
+    ENCODER_FILE,
+    POLICY_FILE,
+    DrlPolicy,
+    deploy,
+    load_state,
+    save_state,
+)
 from spinback.physics import BallParams
 from spinback.physics._io import atomic_write_text
 from spinback.reality.strokes import StrokeLog, reward_from_log, write_strokes
@@ -493,8 +499,8 @@ def finetune(
     encoder_state = run.policy.encoder.state_dict()
     run.config.save(out_dir / "config.json")
     run.params.save(out_dir / "params.json")
-    _save_torch(out_dir / ENCODER_FILE, {"encoder": encoder_state})
-    _save_torch(
+    save_state(out_dir / ENCODER_FILE, {"encoder": encoder_state})
+    save_state(
         out_dir / _TRAIN_CHECKPOINT,
         {"format": CHECKPOINT_FORMAT, "agent": agent.state_dict(), "strokes": len(log)},
     )
@@ -503,7 +509,7 @@ def finetune(
     writer.writerow(("update", "critic_loss", "actor_q"))
     writer.writerows([(u, format(c, ".9g"), format(q, ".9g")) for u, c, q in rows])
     atomic_write_text(out_dir / _LOG, text.getvalue())
-    _save_torch(
+    save_state(
         out_dir / POLICY_FILE,
         {"encoder": encoder_state, "actor": agent.actor.state_dict(), "meta": run.meta},
     )

@@ -10,6 +10,7 @@ inverse racket solver (:func:`spinback.control.planner.plan_stroke`) to the 5-d 
 
 from __future__ import annotations
 
+import io
 import json
 import math
 from dataclasses import dataclass, field
@@ -26,6 +27,7 @@ from spinback.learning.config import TrainConfig
 from spinback.learning.encoder import TrajectoryEncoder, normalise_positions
 from spinback.learning.nets import empty, torch_threads
 from spinback.physics import BallParams
+from spinback.physics._io import atomic_write_bytes
 
 __all__ = [
     "ENCODER_FILE",
@@ -40,6 +42,13 @@ Planner = Literal["aerodynamic", "parabolic"]
 #: Files of a run folder that a policy needs (beside config.json and params.json).
 ENCODER_FILE = "encoder.pt"
 POLICY_FILE = "policy.pt"
+
+
+def save_state(path: Path, obj: dict[str, Any]) -> None:
+    """Write tensors, numbers and strings with ``torch.save``, atomically (see load_state)."""
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    atomic_write_bytes(path, buffer.getvalue())
 
 
 def load_state(path: Path) -> dict[str, Any]:

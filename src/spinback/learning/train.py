@@ -52,9 +52,9 @@ from spinback.learning.encoder import (
     pretrain_encoder,
 )
 from spinback.learning.nets import build, count_parameters, torch_threads
-from spinback.learning.policy import ENCODER_FILE, POLICY_FILE, deploy, load_state
+from spinback.learning.policy import ENCODER_FILE, POLICY_FILE, deploy, load_state, save_state
 from spinback.physics import BallParams
-from spinback.physics._io import atomic_write_bytes, atomic_write_text
+from spinback.physics._io import atomic_write_text
 
 __all__ = ["LOG_COLUMNS", "Progress", "TrainResult", "task_config", "train"]
 
@@ -139,12 +139,6 @@ def _streams(seed: int) -> dict[str, np.random.SeedSequence]:
 
 def _torch_generator(seq: np.random.SeedSequence) -> torch.Generator:
     return torch.Generator().manual_seed(int(seq.generate_state(1, dtype=np.uint64)[0] >> 1))
-
-
-def _save_torch(path: Path, obj: dict[str, Any]) -> None:
-    buffer = io.BytesIO()
-    torch.save(obj, buffer)
-    atomic_write_bytes(path, buffer.getvalue())
 
 
 def _pin_threads(config: TrainConfig) -> None:
@@ -251,7 +245,7 @@ def _encoder(
         "data_s": t_data,
         "train_s": time.perf_counter() - start - t_data,
     }
-    _save_torch(path, {"encoder": encoder.state_dict()})
+    save_state(path, {"encoder": encoder.state_dict()})
     atomic_write_text(info_path, json.dumps(info, indent=2) + "\n")
     return encoder, info
 
@@ -402,7 +396,7 @@ def _train(
     writer = _open_tensorboard(out_dir)
 
     def checkpoint() -> None:
-        _save_torch(
+        save_state(
             ckpt_path,
             {
                 "format": _CHECKPOINT_FORMAT,
@@ -478,7 +472,7 @@ def _train(
         writer.close()
     t_agent = time.perf_counter() - t_loop
 
-    _save_torch(
+    save_state(
         out_dir / POLICY_FILE,
         {
             "encoder": encoder.state_dict(),
