@@ -16,7 +16,14 @@ from spinback.experiments.reproduce import StudyConfig, groups_from_names, run_s
 
 def main(
     out: Annotated[Path, typer.Option(help="Run folder (resumable).")] = Path("runs/paper"),
-    episodes: Annotated[int, typer.Option(min=1, help="Training episodes per group.")] = 50_000,
+    episodes: Annotated[
+        int,
+        typer.Option(
+            min=1,
+            help="Training episodes per group; fewer than 50,000 also shrinks the encoder "
+            "pre-training in proportion (a quick look).",
+        ),
+    ] = 50_000,
     test_episodes: Annotated[int, typer.Option(min=1, help="Test balls per group.")] = 1_000,
     groups: Annotated[
         list[str] | None, typer.Option("--groups", help="Groups W-nx-ny-nz (repeatable).")

@@ -87,11 +87,31 @@ class StudyConfig:
         self.train_config(self.groups[0])  # validates the overrides (names the bad field)
 
     def train_config(self, group: str):
-        """The training configuration of one group."""
+        """The training configuration of one group.
+
+        A study shorter than the paper's 50,000 episodes is a quick look: the encoder
+        pre-training and the agent's warm-up shrink in proportion (fraction
+        episodes / 50,000, with floors), unless ``train_overrides`` sets them.
+        """
         from spinback.learning.config import TrainConfig  # torch is imported only here
 
+        default = TrainConfig()
+        scale = min(1.0, self.episodes / default.episodes)
+        scaled = {
+            "encoder_samples": max(2_000, round(default.encoder_samples * scale)),
+            "encoder_holdout": max(200, round(default.encoder_holdout * scale)),
+            "encoder_steps": max(200, round(default.encoder_steps * scale)),
+            "encoder_head_steps": max(200, round(default.encoder_head_steps * scale)),
+            "warmup_episodes": max(1, round(default.warmup_episodes * scale)),
+        }
         return TrainConfig.from_dict(
-            {**self.train_overrides, "group": group, "episodes": self.episodes, "seed": self.seed}
+            {
+                **(scaled if scale < 1.0 else {}),
+                **self.train_overrides,
+                "group": group,
+                "episodes": self.episodes,
+                "seed": self.seed,
+            }
         )
 
 
