@@ -16,6 +16,7 @@ from spinback.learning.finetune import ExploringPolicy
 from spinback.learning.policy import DrlPolicy
 from spinback.learning.train import train
 from spinback.reality import CameraConfig, RealityConfig, RealWorld, write_strokes
+from tests.tiny import TINY_TRAIN
 
 app = typer.Typer()
 app.command("finetune")(finetune_cli.main)
@@ -37,15 +38,7 @@ def session(tmp_path_factory):
             group="100-2-2-2",
             target_mode="random",
             episodes=200,
-            encoder_samples=1500,
-            encoder_holdout=200,
-            encoder_steps=60,
-            encoder_head_steps=60,
-            episodes_per_batch=100,
-            updates_per_batch=20,
-            warmup_episodes=100,
-            log_window=100,
-            checkpoint_every=100,
+            **TINY_TRAIN,
         ),
         run,
     )

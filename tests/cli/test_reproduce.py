@@ -9,19 +9,7 @@ from typer.testing import CliRunner
 
 from spinback.cli.main import app
 from tests.cli.test_evaluate import KEYS
-
-#: A small but real training: a reduced encoder pre-training and a few hundred episodes.
-TINY_TRAIN = {
-    "encoder_samples": 1500,
-    "encoder_holdout": 200,
-    "encoder_steps": 60,
-    "encoder_head_steps": 60,
-    "episodes_per_batch": 100,
-    "updates_per_batch": 20,
-    "warmup_episodes": 100,
-    "log_window": 100,
-    "checkpoint_every": 100,
-}
+from tests.tiny import TINY_TRAIN
 
 
 @pytest.fixture(scope="module")

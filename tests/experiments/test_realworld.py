@@ -19,19 +19,8 @@ from spinback.experiments.realworld import (
 from spinback.physics import Failure
 from spinback.reality import RealWorld, read_strokes
 from tests.cli.test_evaluate import KEYS
+from tests.tiny import TINY_TRAIN
 
-#: A small but real pre-training (the learner's reduced settings of the CLI tests).
-TINY_TRAIN = {
-    "encoder_samples": 1500,
-    "encoder_holdout": 200,
-    "encoder_steps": 60,
-    "encoder_head_steps": 60,
-    "episodes_per_batch": 100,
-    "updates_per_batch": 20,
-    "warmup_episodes": 100,
-    "log_window": 100,
-    "checkpoint_every": 100,
-}
 TINY = RealWorldStudyConfig(
     strokes=30,
     stroke_batch=15,

@@ -33,21 +33,14 @@ from spinback.reality import (
     reward_from_log,
     write_strokes,
 )
+from tests.tiny import TINY_TRAIN
 
 #: A tiny but real pre-training (the environment's 8 ms frames).
 TINY = TrainConfig(
     group="100-2-2-2",
     target_mode="random",
     episodes=200,
-    encoder_samples=1500,
-    encoder_holdout=200,
-    encoder_steps=60,
-    encoder_head_steps=60,
-    episodes_per_batch=100,
-    updates_per_batch=20,
-    warmup_episodes=100,
-    log_window=100,
-    checkpoint_every=100,
+    **TINY_TRAIN,
 )
 SMALL = FinetuneConfig(updates=200, batch_size=32, log_every=50)
 

@@ -7,13 +7,16 @@ the report (the paper's Figs. 5, 6, 8, 9) are drawn from.
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from spinback.physics import Failure
+from spinback.physics._io import atomic_write_bytes
 
 __all__ = ["FAILURE_NAMES", "EpisodeErrors", "summarize"]
 
@@ -58,6 +61,25 @@ class EpisodeErrors:
             reward=np.concatenate([p.reward for p in parts]),
             spin_error=spin,
         )
+
+    def save(self, path: Path) -> None:
+        """Write the arrays to an ``.npz`` file, atomically (read back with :meth:`load`)."""
+        buf = io.BytesIO()
+        np.savez(buf, **self.to_arrays())
+        atomic_write_bytes(path, buf.getvalue())
+
+    @classmethod
+    def load(cls, path: Path) -> EpisodeErrors:
+        """Read errors written by :meth:`save` (plain arrays only, no pickle)."""
+        with np.load(path, allow_pickle=False) as z:
+            return cls(
+                success=z["success"],
+                failure=z["failure"],
+                landing_error=z["landing_error"],
+                net_height_error=z["net_height_error"],
+                reward=z["reward"],
+                spin_error=z["spin_error"] if "spin_error" in z.files else None,
+            )
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         """The arrays by name (for ``numpy.savez``); spin_error omitted when None."""

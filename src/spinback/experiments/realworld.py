@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import io
 import json
 import math
 import time
@@ -51,9 +50,13 @@ from spinback.control.types import Policy
 from spinback.env.groups import parse_group
 from spinback.experiments.metrics import FAILURE_NAMES, EpisodeErrors, summarize
 from spinback.experiments.report import figure_errors
-from spinback.experiments.reproduce import machine_description, software_versions
+from spinback.experiments.reproduce import (
+    check_study_settings,
+    machine_description,
+    software_versions,
+)
 from spinback.physics import BallParams
-from spinback.physics._io import atomic_write_bytes, atomic_write_text
+from spinback.physics._io import atomic_write_text
 from spinback.reality.world import RealResult, RealWorld
 
 __all__ = [
@@ -552,28 +555,6 @@ def diagnose(policy, world: RealWorld, strokes: int, seed: int) -> dict[str, flo
 # ----------------------------------------------------------------------------------------------
 
 
-def _check_study(out: Path, current: dict[str, Any]) -> None:
-    path = out / "study.json"
-    if path.exists():
-        try:
-            stored = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: not valid JSON ({exc})") from exc
-        if stored != current:
-            raise ValueError(
-                f"{out} holds a study made with other settings ({path}); use another --out "
-                "folder or the same settings"
-            )
-    else:
-        atomic_write_text(path, json.dumps(current, indent=2) + "\n")
-
-
-def _save_errors(path: Path, errors: EpisodeErrors) -> None:
-    buf = io.BytesIO()
-    np.savez(buf, **errors.to_arrays())
-    atomic_write_bytes(path, buf.getvalue())
-
-
 def _relative(path: Path, out: Path) -> str:
     """``path`` relative to the study folder when it lies inside it."""
     return str(path.relative_to(out)) if path.is_relative_to(out) else str(path)
@@ -620,7 +601,7 @@ def run_realworld(
     world = world or RealWorld()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    _check_study(
+    check_study_settings(
         out,
         {
             "study": config.to_dict(),
@@ -694,7 +675,7 @@ def run_realworld(
         progress("evaluate", len(POLICIES), len(POLICIES))
     errors = {p: errors[p] for p in POLICIES}
     for name, e in errors.items():
-        _save_errors(out / f"errors_{name}.npz", e)
+        e.save(out / f"errors_{name}.npz")
     results = [
         summarize(e, policy=name, group=WORLD_GROUP, seed=config.seed) for name, e in errors.items()
     ]

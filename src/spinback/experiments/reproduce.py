@@ -36,7 +36,7 @@ from spinback.experiments.report import (
     markdown_report,
 )
 from spinback.physics import BallParams
-from spinback.physics._io import atomic_write_bytes, atomic_write_text
+from spinback.physics._io import atomic_write_text
 
 __all__ = ["POLICIES", "StudyConfig", "run_study"]
 
@@ -131,10 +131,17 @@ def machine_description() -> str:
     )
 
 
-def _check_study(out: Path, config: StudyConfig, params: BallParams) -> None:
-    """Write ``study.json`` on the first run; refuse to resume a study made with other settings."""
+def check_study_settings(out: Path, current: dict[str, Any]) -> None:
+    """Write ``out/study.json`` on a study's first run; refuse to resume one of other settings.
+
+    Args:
+        out: the study folder.
+        current: the settings, JSON-ready.
+
+    Raises:
+        ValueError: the folder holds a study made with other settings.
+    """
     path = out / "study.json"
-    current = {"study": asdict(config), "params": params.to_dict()}
     current = json.loads(json.dumps(current))  # tuples → lists, as stored
     if path.exists():
         try:
@@ -148,26 +155,6 @@ def _check_study(out: Path, config: StudyConfig, params: BallParams) -> None:
             )
     else:
         atomic_write_text(path, json.dumps(current, indent=2) + "\n")
-
-
-def _save_errors(path: Path, errors: EpisodeErrors) -> None:
-    import io
-
-    buf = io.BytesIO()
-    np.savez(buf, **errors.to_arrays())
-    atomic_write_bytes(path, buf.getvalue())
-
-
-def _load_errors(path: Path) -> EpisodeErrors:
-    with np.load(path, allow_pickle=False) as z:
-        return EpisodeErrors(
-            success=z["success"],
-            failure=z["failure"],
-            landing_error=z["landing_error"],
-            net_height_error=z["net_height_error"],
-            reward=z["reward"],
-            spin_error=z["spin_error"] if "spin_error" in z.files else None,
-        )
 
 
 def _training_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
@@ -201,7 +188,7 @@ def _study_group(
         stored = json.loads(done.read_text())
         if progress:
             progress("skip", group, 1, 1)
-        errors = {p: _load_errors(group_dir / f"errors_{p}.npz") for p in POLICIES}
+        errors = {p: EpisodeErrors.load(group_dir / f"errors_{p}.npz") for p in POLICIES}
         return stored["results"], errors, float(stored["training_time_s"])
     run_dir = group_dir / "train"
     t0 = time.perf_counter()
@@ -223,7 +210,7 @@ def _study_group(
         )
         results.append(evaluation.results)
         errors[name] = evaluation.errors
-        _save_errors(group_dir / f"errors_{name}.npz", evaluation.errors)
+        evaluation.errors.save(group_dir / f"errors_{name}.npz")
     payload = {"results": results, "training_time_s": training_time}
     atomic_write_text(done, json.dumps(payload, indent=2) + "\n")
     return results, errors, training_time
@@ -252,7 +239,7 @@ def run_study(
     params = params or BallParams()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    _check_study(out, config, params)
+    check_study_settings(out, {"study": asdict(config), "params": params.to_dict()})
     t0 = time.perf_counter()
     results: list[dict[str, Any]] = []
     errors: dict[str, dict[str, EpisodeErrors]] = {}
