@@ -3,18 +3,36 @@
 from __future__ import annotations
 
 import json
+import shlex
 import sys
 from pathlib import Path
 from typing import Any
 
 import typer
 from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from spinback.physics import BallParams
 from spinback.physics._io import atomic_write_text
 
 console = Console(width=None if sys.stdout.isatty() else 160)
+
+
+def progress_bar() -> Progress:
+    """The progress display of the long commands: description, bar, done/total, elapsed."""
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+    )
+
+
+def command_line(name: str) -> str:
+    """The command as the user typed it (recorded in reports)."""
+    return f"spinback {name} " + shlex.join(sys.argv[2:]) if len(sys.argv) > 1 else ""
 
 
 def load_params(path: Path | None) -> BallParams:

@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
-import shlex
-import sys
 from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from spinback.cli._common import console, load_params, read_json_object, results_table
+from spinback.cli._common import (
+    command_line,
+    console,
+    load_params,
+    progress_bar,
+    read_json_object,
+    results_table,
+)
 from spinback.experiments.realworld import RealWorldStudyConfig, run_realworld
 
 
@@ -62,14 +66,8 @@ def main(
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from exc
     ball = load_params(params)
-    command = "spinback realworld " + shlex.join(sys.argv[2:]) if len(sys.argv) > 1 else ""
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console,
-    ) as bar:
+    command = command_line("realworld")
+    with progress_bar() as bar:
         tasks: dict[str, int] = {}
         labels = {
             "pretrain": "pre-training (episodes)",
