@@ -14,7 +14,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from spinback.physics import BallParams
-from spinback.physics._io import atomic_write_text
+from spinback.physics._io import atomic_write_text, read_json
 
 console = Console(width=None if sys.stdout.isatty() else 160)
 
@@ -48,8 +48,8 @@ def load_params(path: Path | None) -> BallParams:
 def read_json_object(path: Path) -> dict[str, Any]:
     """A JSON object from a file the user gave us (parsed and checked, never executed)."""
     try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+        data = read_json(Path(path))
+    except OSError as exc:
         raise ValueError(f"{path}: cannot read a JSON object ({exc})") from exc
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a JSON object, got {type(data).__name__}")

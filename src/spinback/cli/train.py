@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from spinback.cli._common import console, load_params
+from spinback.cli._common import console, load_params, read_json_object
 
 
 def main(
@@ -31,7 +30,7 @@ def main(
 
     ball = load_params(params)
     try:
-        base: dict[str, Any] = json.loads(config.read_text()) if config is not None else {}
+        base: dict[str, Any] = read_json_object(config) if config is not None else {}
         cfg = TrainConfig.from_dict({**base, "group": group, "episodes": episodes, "seed": seed})
     except (OSError, ValueError) as exc:
         raise typer.BadParameter(str(exc)) from exc

@@ -36,7 +36,7 @@ from spinback.experiments.report import (
     markdown_report,
 )
 from spinback.physics import BallParams
-from spinback.physics._io import atomic_write_text
+from spinback.physics._io import atomic_write_text, read_json
 
 __all__ = ["POLICIES", "StudyConfig", "run_study"]
 
@@ -144,11 +144,7 @@ def check_study_settings(out: Path, current: dict[str, Any]) -> None:
     path = out / "study.json"
     current = json.loads(json.dumps(current))  # tuples → lists, as stored
     if path.exists():
-        try:
-            stored = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: not valid JSON ({exc})") from exc
-        if stored != current:
+        if read_json(path) != current:
             raise ValueError(
                 f"{out} holds a study made with other settings ({path}); use another --out "
                 "folder or the same settings"

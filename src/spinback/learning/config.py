@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from spinback.env.groups import parse_group
-from spinback.physics._io import atomic_write_text
+from spinback.physics._checks import from_fields
+from spinback.physics._io import atomic_write_text, read_json
 
 __all__ = ["TrainConfig"]
 
@@ -228,13 +229,7 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
         """Build from a dict, rejecting unknown keys; missing keys keep their defaults."""
-        if not isinstance(data, dict):
-            raise ValueError(f"TrainConfig data must be a JSON object, got {type(data).__name__}")
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown TrainConfig field(s): {', '.join(unknown)}")
-        return cls(**data)
+        return from_fields(cls, data)
 
     def save(self, path: str | Path) -> None:
         """Write the config as indented JSON (atomically)."""
@@ -243,9 +238,4 @@ class TrainConfig:
     @classmethod
     def load(cls, path: str | Path) -> TrainConfig:
         """Read a config written by :meth:`save` (validated)."""
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path} is not valid JSON: {exc}") from exc
-        return cls.from_dict(data)
+        return cls.from_dict(read_json(Path(path)))

@@ -73,6 +73,7 @@ from spinback.learning.policy import (
     save_state,
 )
 from spinback.physics import BallParams
+from spinback.physics._checks import from_fields
 from spinback.physics._io import atomic_write_text
 from spinback.reality.strokes import StrokeLog, reward_from_log, write_strokes
 from spinback.reality.world import RealWorld
@@ -162,12 +163,7 @@ class FinetuneConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> FinetuneConfig:
         """Build from a dict, rejecting unknown keys; missing keys keep their defaults."""
-        if not isinstance(data, dict):
-            raise ValueError(f"FinetuneConfig data must be a JSON object, got {data!r}")
-        unknown = sorted(set(data) - {f.name for f in dataclasses.fields(cls)})
-        if unknown:
-            raise ValueError(f"unknown FinetuneConfig field(s): {', '.join(unknown)}")
-        return cls(**data)
+        return from_fields(cls, data)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -8,9 +8,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import Any, TypeVar
 
-__all__ = ["check_finite_fields", "check_numbers", "check_positive", "check_range"]
+T = TypeVar("T")
+
+__all__ = [
+    "check_finite_fields",
+    "check_numbers",
+    "check_positive",
+    "check_range",
+    "from_fields",
+]
 
 
 def check_finite_fields(obj: Any) -> None:
@@ -72,3 +80,20 @@ def check_range(value: tuple[float, float], where: str) -> None:
         or value[0] > value[1]
     ):
         raise ValueError(f"{where} must be (low, high) with low ≤ high, got {value!r}")
+
+
+def from_fields(cls: type[T], data: Any) -> T:
+    """An instance of the dataclass ``cls`` from a parsed JSON object (a file users hand us).
+
+    Missing fields keep their defaults; the instance validates its own values.
+
+    Raises:
+        ValueError: ``data`` is not an object, or it names a field ``cls`` does not have.
+    """
+    name = cls.__name__
+    if not isinstance(data, dict):
+        raise ValueError(f"{name} data must be a JSON object, got {type(data).__name__}")
+    unknown = sorted(set(data) - {f.name for f in dataclasses.fields(cls)})  # type: ignore[arg-type]
+    if unknown:
+        raise ValueError(f"unknown {name} field(s): {', '.join(unknown)}")
+    return cls(**data)

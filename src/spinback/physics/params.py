@@ -17,7 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from spinback.physics._checks import check_finite_fields, check_positive
+from spinback.physics._checks import check_finite_fields, check_positive, from_fields
+from spinback.physics._io import atomic_write_text, read_json
 
 __all__ = ["BallParams", "Table"]
 
@@ -103,30 +104,19 @@ class BallParams:
         A dict written by ``spinback calibrate`` may carry extra information under ``"fit"``
         (uncertainties, residuals); only the ``"params"`` entry is read when present.
         """
-        if not isinstance(data, dict):
-            raise ValueError(f"BallParams data must be a JSON object, got {type(data).__name__}")
-        if "params" in data and isinstance(data["params"], dict):
+        if isinstance(data, dict) and isinstance(data.get("params"), dict):
             data = data["params"]
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown BallParams field(s): {', '.join(unknown)}")
-        return cls(**data)
+        return from_fields(cls, data)
 
     def save(self, path: str | Path) -> None:
         """Write the parameters to a JSON file atomically."""
-        from spinback.physics._io import atomic_write_text
-
         atomic_write_text(Path(path), json.dumps({"params": self.to_dict()}, indent=2) + "\n")
 
     @classmethod
     def load(cls, path: str | Path) -> BallParams:
         """Read parameters from a JSON file written by :meth:`save` or ``spinback calibrate``."""
         path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: not valid JSON ({exc})") from exc
+        data = read_json(path)
         try:
             return cls.from_dict(data)
         except (TypeError, ValueError) as exc:
