@@ -65,8 +65,9 @@ def table_rebound(v: ArrayLike, w: ArrayLike, params: BallParams) -> tuple[Float
     s_norm = np.hypot(s[..., 0], s[..., 1])
     impulse = params.mu * (1.0 + params.e_n) * np.abs(v[..., 2])
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        # A vanishing slip gives a huge or infinite a_slide: that is the rolling regime.
         a_slide = impulse / s_norm
-    sliding = (s_norm > 0.0) & (1.0 - 2.5 * a_slide > 0.0)
+        sliding = (s_norm > 0.0) & (1.0 - 2.5 * a_slide > 0.0)
     a = np.where(sliding, a_slide, 0.4)
     v_out = v.copy()
     v_out[..., 0] = v[..., 0] - a * s[..., 0]
