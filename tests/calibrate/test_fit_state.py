@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from spinback.calibrate import fit_flight_state, simulate_at
+from spinback.calibrate.fit_state import magnus_spin_guess
 from spinback.physics import BallParams
 from tests.calibrate.reference_flight import flight_positions
 
@@ -57,3 +58,35 @@ def test_fixed_spin_and_input_checks() -> None:
         fit_flight_state(t[:2], truth[:2], BallParams())
     with pytest.raises(ValueError, match="noise"):
         fit_flight_state(t[:30], truth, BallParams(), noise=0.0)
+
+
+def _long_backspin_serve(spin_decay: float = 0.0):
+    """A slow, low serve with 200 rad/s of backspin, 0.5 s of free flight to its bounce (the
+    serving robot's kind of ball): its curvature is mostly Magnus lift."""
+    params = BallParams(spin_decay=spin_decay)
+    p0 = np.array([-0.27, -1.48, 0.13])
+    v0 = np.array([1.7, 5.1, 0.7])
+    w = np.array([215.0, 10.0, 7.0])
+    t = np.arange(0.0, 0.62, 0.005)
+    truth, t_b, _ = flight_positions(p0, v0, w, params, t)
+    return params, p0, v0, w, t, truth, t_b
+
+
+def test_magnus_spin_guess_reads_the_spin_off_the_curvature() -> None:
+    params, _, v0, w, t, truth, _ = _long_backspin_serve()
+    guess = magnus_spin_guess(t, truth, params)
+    across = w - (w @ v0) / (v0 @ v0) * v0  # the guess holds the part across the velocity
+    assert np.linalg.norm(guess - across) < 0.15 * np.linalg.norm(across)
+    assert magnus_spin_guess(t[:5], truth[:5], params) is None  # too few samples
+
+
+def test_fit_of_a_long_curved_flight_finds_the_true_spin_not_its_mirror() -> None:
+    """Started from the zero-spin prior mean alone, the fit of this flight (through its bounce)
+    settles at a spurious spin with a 33 mm residual; the curvature's start finds the truth."""
+    params, p0, _, w, t, truth, t_b = _long_backspin_serve()
+    assert t_b < t[-1]
+    x = truth + np.random.default_rng(3).uniform(-0.002, 0.002, truth.shape)
+    fit = fit_flight_state(t, x, params, noise=0.00115, spin_sigma=300.0)
+    assert fit.rms < 0.0014
+    np.testing.assert_allclose(fit.w, w, atol=15.0)
+    np.testing.assert_allclose(fit.p0, p0, atol=0.003)

@@ -23,9 +23,9 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
 from spinback.calibrate.model import RECORDED_TABLE, simulate_at
-from spinback.physics import BallParams, Table
+from spinback.physics import BallParams, Table, acceleration
 
-__all__ = ["FD_STEPS", "StateFit", "fit_flight_state", "initial_guess"]
+__all__ = ["FD_STEPS", "StateFit", "fit_flight_state", "initial_guess", "magnus_spin_guess"]
 
 FloatArray = NDArray[np.float64]
 
@@ -70,6 +70,34 @@ def initial_guess(t: ArrayLike, positions: ArrayLike, n: int = 10) -> tuple[Floa
     tau = t[:m] - t[0]
     c = np.polyfit(tau, p[:m], 2 if m >= 4 else 1)
     return c[-1].copy(), c[-2].copy()
+
+
+def magnus_spin_guess(
+    t: ArrayLike, positions: ArrayLike, params: BallParams, n: int = 30
+) -> FloatArray | None:
+    """A closed-form spin guess from the curvature of the first free-flight samples.
+
+    A quadratic fit of the first ``n`` samples before any bounce gives the mean velocity v
+    and acceleration a; what drag and gravity do not explain is the Magnus term
+    k_m ω×v, whose spin component across v is ω = v × (a − a₀(v)) / (k_m ‖v‖²). The component
+    along v exerts no force and is guessed 0. None if fewer than 8 free-flight samples.
+
+    Returns:
+        (3,) rad/s, or None.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    x = np.asarray(positions, dtype=np.float64)
+    # Free flight: up to the first local minimum of the height (a bounce), at most n samples.
+    dz = np.diff(x[:, 2])
+    turn = np.flatnonzero((dz[:-1] < 0) & (dz[1:] >= 0))
+    m = min(n, t.size if not turn.size else int(turn[0]) + 1)
+    if m < 8 or params.k_m <= 0:
+        return None
+    tau = t[:m] - t[:m].mean()
+    c = np.polyfit(tau, x[:m], 2)
+    v, a = c[1], 2.0 * c[0]
+    magnus = a - acceleration(v, np.zeros(3), params)
+    return np.cross(v, magnus) / (params.k_m * float(v @ v))
 
 
 def fit_flight_state(
@@ -162,16 +190,32 @@ def fit_flight_state(
 
     p_init, v_init = initial_guess(t, x)
     theta0 = np.concatenate([p_init, v_init, w_mean])[:n_par]
-    sol = least_squares(
-        residuals,
-        theta0,
-        jac=jacobian,
-        method="trf",
-        x_scale="jac",
-        loss="soft_l1" if robust else "linear",
-        f_scale=3.0,
-        max_nfev=max_nfev,
-    )
+
+    def solve(start: FloatArray, loss: str):  # type: ignore[no-untyped-def]
+        return least_squares(
+            residuals,
+            start,
+            jac=jacobian,
+            method="trf",
+            x_scale="jac",
+            loss=loss,
+            f_scale=3.0,
+            max_nfev=max_nfev,
+        )
+
+    # Plain least squares first, the robust loss from its optimum: started from the quadratic
+    # guess, the soft-L1 fit of a long flight under a mis-specified model (Table 1 against a
+    # real ball) treats most samples as outliers and can settle at a spurious spin.
+    sol = solve(theta0, "linear")
+    guess = magnus_spin_guess(t, x, params) if fit_spin else None
+    if guess is not None:
+        # A long, strongly curved flight started from the prior mean can settle in a basin of
+        # the opposite spin; a second start from the curvature's spin settles that.
+        other = solve(np.concatenate([p_init, v_init, guess]), "linear")
+        if other.cost < sol.cost:
+            sol = other
+    if robust:
+        sol = solve(sol.x, "soft_l1")
     jac = jacobian(sol.x)
     cov = np.zeros((9, 9))
     cov[:n_par, :n_par] = np.linalg.pinv(jac.T @ jac)
