@@ -5,7 +5,8 @@ Model. Each recording is cut to its calibration window (:func:`calibration_windo
 first sample through the first bounce until the ball leaves the table or bounces again) and
 modelled as one flight from an unknown start state (p₀, v₀) with a constant spin ω, flown by
 :func:`spinback.physics.fly` (the same RK4 flight and table rebound the simulator uses) through
-its table contact. The globals θ_g = (k_d, k_m, e_n, μ) are shared by every recording; ω is
+its table contact. The globals θ_g = (k_d, k_m, e_n, μ, optionally the spin decay rate λ of
+``BallParams.spin_decay``) are shared by every recording; ω (the spin at the first sample) is
 per recording (``spin="trajectory"``), per class label (``spin="label"``: one launcher setting,
 one spin), or zero (``spin="zero"``). Recordings without timestamps
 (``Trajectory.nominal_dt``) get one time-scale factor per data set (the true sample or frame
@@ -66,6 +67,7 @@ GLOBALS: dict[str, tuple[float, float, float]] = {
     "k_m": (1e-7, 0.0, 0.1),
     "e_n": (1e-6, 0.3, 1.0),
     "mu": (1e-6, 0.0, 2.0),
+    "spin_decay": (1e-5, 0.0, 10.0),
 }
 _TS_STEP, _TS_BOUNDS = 1e-6, (0.7, 1.4)
 
@@ -219,7 +221,7 @@ def params_from_gains(base: BallParams, **gains: float) -> BallParams:
             changes["C_d"] = value * 2.0 * base.m / (base.rho * base.A)
         elif name == "k_m":
             changes["C_m"] = value * 2.0 * base.m / (base.rho * base.A * base.r)
-        elif name in ("e_n", "mu"):
+        elif name in ("e_n", "mu", "spin_decay"):
             changes[name] = value
         else:
             raise ValueError(f"unknown coefficient {name!r}")
@@ -227,7 +229,13 @@ def params_from_gains(base: BallParams, **gains: float) -> BallParams:
 
 
 def _gain(base: BallParams, name: str) -> float:
-    return {"k_d": base.k_d, "k_m": base.k_m, "e_n": base.e_n, "mu": base.mu}[name]
+    return {
+        "k_d": base.k_d,
+        "k_m": base.k_m,
+        "e_n": base.e_n,
+        "mu": base.mu,
+        "spin_decay": base.spin_decay,
+    }[name]
 
 
 def calibration_window(

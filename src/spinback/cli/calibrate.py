@@ -24,7 +24,7 @@ def main(
     params: Annotated[
         Path | None, typer.Option(help="Starting and fixed coefficients (default Table 1).")
     ] = None,
-    fit: Annotated[str, typer.Option(help="Comma-separated: k_d, k_m, e_n, mu.")] = (
+    fit: Annotated[str, typer.Option(help="Comma-separated: k_d, k_m, e_n, mu, spin_decay.")] = (
         "k_d,k_m,e_n,mu"
     ),
     window: Annotated[
@@ -70,6 +70,7 @@ def main(
         "k_m": base.k_m,
         "e_n": base.e_n,
         "mu": base.mu,
+        "spin_decay": base.spin_decay,
     }
     for name, (value, sigma) in result.estimates.items():
         table.add_row(
