@@ -3,6 +3,7 @@ numbers, figures, separate test strokes, and bad settings."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -10,13 +11,15 @@ import pytest
 
 from spinback.experiments.metrics import EpisodeErrors
 from spinback.experiments.realworld import (
+    CALIBRATED,
     POLICIES,
     RealWorldStudyConfig,
+    calibrate_world,
     figure_deviations,
     run_realworld,
     world_test_rng,
 )
-from spinback.physics import Failure
+from spinback.physics import BallParams, Failure
 from spinback.reality import RealWorld, read_strokes
 from tests.cli.test_evaluate import KEYS
 from tests.tiny import TINY_TRAIN
@@ -26,6 +29,7 @@ TINY = RealWorldStudyConfig(
     stroke_batch=15,
     test_strokes=40,
     episodes=200,
+    calibration_serves=12,
     train_overrides=TINY_TRAIN,
     finetune={"updates": 60, "batch_size": 32},
 )
@@ -61,7 +65,7 @@ def test_results_json_schema(study) -> None:
         assert sum(r["failures"].values()) == round(40 * (1 - r["eta"]))
     by = {r["policy"]: r for r in data["results"]}
     assert by["oracle"]["spin_error_std_rad_s"] == [0.0, 0.0, 0.0]  # it reads the truth
-    assert {e[0] for e in events} == {"pretrain", "evaluate", "finetune"}
+    assert {e[0] for e in events} == {"calibrate", "pretrain", "evaluate", "finetune"}
 
 
 def test_learning_curve_is_consistent_with_the_table(study) -> None:
@@ -74,7 +78,8 @@ def test_learning_curve_is_consistent_with_the_table(study) -> None:
     assert curve[-1]["eta"] == by["drl-finetuned"]["eta"]
     assert curve[-1]["run_dir"] == "finetune/rounds/02"
     target = payload["run"]["target"]
-    assert target["best_eta_within"] == max(c["eta"] for c in curve)
+    # The target counts fine-tuned policies only (round 0 is the pre-trained one).
+    assert target["best_eta_within"] == max(c["eta"] for c in curve[1:])
     assert target["met"] == (target["best_eta_within"] >= 0.9)
     log = read_strokes(out / "finetune" / "strokes.csv")
     assert len(log) == 30 and log.has_spin.all()
@@ -177,3 +182,49 @@ def test_deviation_figure_with_a_policy_that_never_lands_in(tmp_path) -> None:
     path = tmp_path / "dev.png"
     figure_deviations({"fit": good, "traditional": bad}, path)
     assert path.stat().st_size > 5000
+
+
+def test_calibration_from_the_camera_recovers_the_world_physics() -> None:
+    """Stage 0 sees only camera frames of 30 serves, yet finds the world's coefficients (which
+    differ from Table 1 by 6-30 %) to about 1 %, within a few of its stated σ."""
+    world = RealWorld()
+    truth = world.config.ball
+    cal = calibrate_world(world, 30, seed=0)
+    assert cal.success and cal.n_trajectories == 30
+    tolerance = {"C_d": 0.01, "C_m": 0.03, "e_n": 0.005, "mu": 0.01, "spin_decay": 0.1}
+    for name, rel in tolerance.items():
+        value, sigma = cal.estimates[name]
+        assert value == pytest.approx(getattr(truth, name), rel=rel), name
+        assert abs(value - getattr(truth, name)) < 5 * sigma, name
+    assert set(CALIBRATED) <= set(cal.estimates)
+    # The residuals are the camera's noise (uniform ±2 mm: σ = 1.15 mm), not model error.
+    assert np.all(np.abs(cal.residual_rms - 2e-3 / np.sqrt(3)) < 1.5e-4)
+    # The racket is not seen by a serve: it keeps the base values.
+    table1 = BallParams()
+    assert (cal.params.k_v, cal.params.e_r, cal.params.k_w) == (table1.k_v, table1.e_r, table1.k_w)
+
+
+def test_the_study_plans_with_its_calibration(study) -> None:
+    out, payload, events = study
+    run = payload["run"]
+    assert run["physics"] == "calibrated"
+    saved = json.loads((out / "calibration.json").read_text())
+    assert BallParams.from_dict(saved["params"]) == BallParams.from_dict(run["params"])
+    coefficients = run["calibration"]["coefficients"]
+    assert set(coefficients) >= {"C_d", "C_m", "spin_decay", "e_n", "mu"}
+    for c in coefficients.values():
+        assert c["fitted"] == pytest.approx(c["world"], rel=0.1)
+    # The pre-trained run simulated the calibrated physics, not Table 1 nor the world's.
+    pre = BallParams.load(out / "pretrain" / "params.json")
+    assert pre == BallParams.from_dict(run["params"]) != BallParams()
+    assert ("calibrate", 1, 1) in events
+    assert "Calibration: 12 serves" in (out / "report.md").read_text()
+
+
+def test_given_params_skip_the_calibration(study, tmp_path) -> None:
+    out = tmp_path / "given"
+    config = dataclasses.replace(TINY, strokes=10, stroke_batch=10, test_strokes=10)
+    pretrained = study[0] / "pretrain"
+    payload = run_realworld(out, config, checkpoint=pretrained, params=BallParams())
+    assert payload["run"]["physics"] == "given" and payload["run"]["calibration"] is None
+    assert not (out / "calibration.json").exists()

@@ -3,6 +3,7 @@ oracle that plans with Table 1 loses accuracy there (the sim-to-real gap is real
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -163,3 +164,34 @@ def test_bad_configs() -> None:
     other = world.serve(2, np.random.default_rng(1))
     with pytest.raises(ValueError, match="3 strokes for 2 balls"):
         world.execute(other, cmd, np.random.default_rng(0))
+
+
+def test_recorded_serves_are_the_camera_frames_of_the_true_flights() -> None:
+    """record_serves: frames k/rate apart, noise within the camera's ±2 mm of the true flight
+    (latency later), dropped frames gone, every flight stopped before its hitting plane."""
+    from spinback.env.observe import true_positions
+    from spinback.reality import serve_balls
+
+    world = RealWorld()
+    cfg = world.config
+    cam = cfg.camera
+    rng = np.random.default_rng(4)
+    flights = world.record_serves(12, copy.deepcopy(rng))
+    serves, kinds = serve_balls(12, cfg.serving, rng, cfg.ball)
+    n_frames = max(round(f.t[-1] / cam.interval) for f in flights) + 1
+    truth = true_positions(
+        serves, cfg.ball, n_points=n_frames, interval=cam.interval, latency=cam.latency
+    )
+    dropped = 0
+    for i, flight in enumerate(flights):
+        k = np.rint(flight.t / cam.interval).astype(int)
+        assert np.allclose(flight.t, k * cam.interval)
+        assert flight.label == kinds[i] and flight.source == f"realworld:serve/{i}"
+        assert flight.t[-1] + cam.latency <= serves.hit.t[i] < flight.t[-1] + cam.latency + 0.03
+        err = np.abs(flight.positions - truth[i, k])
+        assert err.max() <= 1e-3 * max(cam.noise_mm) + 1e-9
+        assert err.std() > 2e-4  # the noise is there
+        dropped += k[-1] + 1 - len(flight)
+    assert dropped > 0  # 5 % of the frames are lost
+    with pytest.raises(ValueError, match="n must be a positive integer"):
+        world.record_serves(0, rng)

@@ -36,6 +36,14 @@ def main(
         str, typer.Option(help="Simulation group of the pre-training, W-nx-ny-nz.")
     ] = "100-2-2-2",
     episodes: Annotated[int, typer.Option(min=1, help="Pre-training episodes.")] = 50_000,
+    calibration_serves: Annotated[
+        int,
+        typer.Option(
+            min=0,
+            help="Serves the camera records to calibrate the physics first (0: Table 1; "
+            "not used with --params).",
+        ),
+    ] = 100,
     train_config: Annotated[
         Path | None,
         typer.Option(help="JSON of TrainConfig fields to change for the pre-training."),
@@ -61,15 +69,17 @@ def main(
             seed=seed,
             group=group,
             episodes=episodes,
+            calibration_serves=calibration_serves,
             **fields,
         )
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from exc
-    ball = load_params(params)
+    ball = None if params is None else load_params(params)  # None: the study calibrates
     command = command_line("realworld")
     with progress_bar() as bar:
         tasks: dict[str, int] = {}
         labels = {
+            "calibrate": "calibration",
             "pretrain": "pre-training (episodes)",
             "evaluate": "policies evaluated",
             "finetune": "real strokes",

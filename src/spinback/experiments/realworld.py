@@ -1,10 +1,17 @@
 """The paper's §V real-robot study, in the stand-in real world: pre-train, fine-train, compare.
 
-1. **Pre-train** the DRL policy in simulation (:func:`spinback.learning.train.train`): Table 1
-   physics (or the ``params`` given, e.g. from ``spinback calibrate``), serves of the study's
-   group, and the world's camera (frame interval, frame count, dropped frames, latency; the
-   group carries its noise): a lab knows its camera but not the true physics. Skipped when a
-   pre-trained run is given.
+0. **Calibrate** (:func:`calibrate_world`): the camera watches ``calibration_serves`` serves
+   of the serving robot to the hitting plane, no stroke played, and
+   :func:`spinback.calibrate.calibrate` fits the flight and table coefficients (C_d, C_m, spin
+   decay, e_n, μ) to those frames, as a lab would before its first stroke; the racket keeps
+   Table 1 (a serve does not touch it; fine-training absorbs the racket's difference). The
+   fitted parameters are what the simulation and every non-oracle policy plan with. Skipped
+   when ``params`` are given (e.g. from ``spinback calibrate`` on the lab's recordings) or
+   ``calibration_serves`` is 0 (Table 1).
+1. **Pre-train** the DRL policy in simulation (:func:`spinback.learning.train.train`): the
+   study's parameters, serves of the study's group, and the world's camera (frame interval,
+   frame count, dropped frames, latency; the group carries its noise): a lab knows its camera,
+   and its physics only as well as it calibrated it. Skipped when a pre-trained run is given.
 2. **Fine-train online** (:func:`spinback.learning.finetune.finetune_online`): ``strokes`` real
    strokes in rounds of ``stroke_batch``, played with exploration noise, logged
    (``finetune/strokes.csv``) and fine-trained on; η on the test strokes after every round is
@@ -18,6 +25,8 @@
 The folder::
 
     study.json            the settings (a re-run with others is refused)
+    calibration.json      the calibration of stage 0 (``spinback calibrate``'s format; its
+                          ``params`` are the study's, readable by ``--params``)
     pretrain/             the simulation run (resumable, as spinback train)
     finetune/             strokes.csv, learning_curve.csv, rounds/NN (fine-tuned run folders)
     errors_<policy>.npz   per-stroke errors of every policy on the test strokes
@@ -44,6 +53,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from spinback.calibrate import Calibration, CalibrationConfig, calibrate
 from spinback.control.estimate import FitConfig
 from spinback.control.policies import FitPolicy, OraclePolicy, TraditionalPolicy
 from spinback.control.types import Policy
@@ -60,11 +70,13 @@ from spinback.physics._io import atomic_write_text
 from spinback.reality.world import RealResult, RealWorld
 
 __all__ = [
+    "CALIBRATED",
     "PAPER_REAL",
     "POLICIES",
     "TARGET_ETA",
     "TARGET_STROKES",
     "RealWorldStudyConfig",
+    "calibrate_world",
     "diagnose",
     "errors_of",
     "figure_deviations",
@@ -88,8 +100,13 @@ TARGET_STROKES = 300
 #: Group name written into the results objects of the stand-in world.
 WORLD_GROUP = "realworld"
 
+#: Coefficients the calibration of stage 0 fits (the rest of BallParams stays Table 1's).
+CALIBRATED = ("k_d", "k_m", "e_n", "mu", "spin_decay")
+
 #: Spawn key of the test strokes (training uses 5, simulated evaluation 7, fine-tuning 11).
 _TEST_STREAM = 13
+#: Spawn key of the calibration serves.
+_CALIBRATION_STREAM = 17
 _COLOURS = {
     "traditional": "tab:red",
     "drl-sim": "tab:orange",
@@ -116,6 +133,8 @@ class RealWorldStudyConfig:
             camera noise; the default matches the world's camera, ±2 mm per axis, and covers
             most of its serves' spin, mean |ω| 80 rad/s).
         episodes: pre-training episodes in simulation.
+        calibration_serves: serves watched by the camera to calibrate the physics before
+            pre-training (0: plan with Table 1; ignored when the study is given ``params``).
         train_overrides: further :class:`~spinback.learning.config.TrainConfig` fields of the
             pre-training (``group``, ``episodes``, ``seed`` and ``target_mode`` come from the
             study).
@@ -128,6 +147,7 @@ class RealWorldStudyConfig:
     seed: int = 0
     group: str = "100-2-2-2"
     episodes: int = 50_000
+    calibration_serves: int = 100
     train_overrides: Mapping[str, Any] = field(default_factory=dict)
     finetune: Mapping[str, Any] = field(default_factory=dict)
 
@@ -138,10 +158,12 @@ class RealWorldStudyConfig:
                 raise ValueError(
                     f"RealWorldStudyConfig.{name} must be a positive integer, got {value!r}"
                 )
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(
-                f"RealWorldStudyConfig.seed must be a non-negative integer, got {self.seed!r}"
-            )
+        for name in ("seed", "calibration_serves"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(
+                    f"RealWorldStudyConfig.{name} must be a non-negative integer, got {value!r}"
+                )
         object.__setattr__(self, "group", parse_group(self.group).name)
         fixed = sorted({"group", "episodes", "seed", "target_mode"} & set(self.train_overrides))
         if fixed:
@@ -195,6 +217,58 @@ def world_test_rng(seed: int) -> np.random.Generator:
     same balls, targets, frames and robot errors (the world's draws never depend on the
     policy)."""
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_TEST_STREAM,)))
+
+
+def calibrate_world(
+    world: RealWorld, serves: int, seed: int, base: BallParams | None = None
+) -> Calibration:
+    """Stage 0 of the study: calibrate the physics from the camera's frames of served balls.
+
+    The camera records ``serves`` serves to the hitting plane (:meth:`RealWorld.record_serves`,
+    a stream of its own), and :func:`spinback.calibrate.calibrate` fits :data:`CALIBRATED` with
+    one spin per serve as a nuisance parameter, weighting each frame by the camera's stated
+    noise (the σ of a uniform ±n mm error, n/√3). Only frames reach the fit, never the truth.
+
+    Args:
+        world: the stand-in world.
+        serves: number of serves, ≥ 1.
+        seed: the study's seed.
+        base: the starting values and the coefficients not fitted (Table 1 by default).
+
+    Returns:
+        The calibration (fitted values with uncertainties, residuals, per-serve spins).
+    """
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_CALIBRATION_STREAM,)))
+    flights = world.record_serves(serves, rng)
+    sigma = float(np.mean(world.config.camera.noise_mm)) / 1000.0 / math.sqrt(3.0)
+    config = CalibrationConfig(fit=CALIBRATED, noise=max(sigma, 1e-4), fit_time_scale=False)
+    return calibrate(flights, base or BallParams(), config)
+
+
+def _calibration_summary(
+    calibration: Calibration, serves: int, world: RealWorld, base: BallParams
+) -> dict[str, Any]:
+    """JSON-ready: fitted ± 1σ beside the world's truth and Table 1, per coefficient."""
+    names = ("C_d", "k_d", "C_m", "k_m", "spin_decay", "e_n", "mu")
+    truth, table1 = world.config.ball, base
+    return {
+        "serves": serves,
+        "recordings_used": calibration.n_trajectories,
+        "samples": calibration.n_points,
+        "outliers": calibration.n_outliers,
+        "residual_rms_m": calibration.residual_rms.tolist(),
+        "converged": calibration.success,
+        "coefficients": {
+            n: {
+                "fitted": calibration.estimates[n][0],
+                "sigma": calibration.estimates[n][1],
+                "world": float(getattr(truth, n)),
+                "table1": float(getattr(table1, n)),
+            }
+            for n in names
+            if n in calibration.estimates
+        },
+    }
 
 
 def errors_of(result: RealResult) -> EpisodeErrors:
@@ -331,6 +405,45 @@ def figure_learning_curve(
     plt.close(fig)
 
 
+#: How the study's physics were obtained, as the report says it.
+_PHYSICS = {
+    "calibrated": "calibrated",
+    "given": "the given (--params)",
+    "table1": "Table-1",
+}
+
+
+def _calibration_lines(calibration: Mapping[str, Any] | None) -> list[str]:
+    """The report's calibration section (empty without a calibration)."""
+    if not calibration:
+        return []
+    rms = ", ".join(f"{1e3 * x:.2f}" for x in calibration["residual_rms_m"])
+    lines = [
+        "",
+        f"## Calibration: {calibration['serves']} serves watched by the camera",
+        "",
+        "Before the first stroke, the camera recorded serves to the hitting plane (no stroke) "
+        "and `spinback.calibrate.calibrate` fitted the coefficients below, one spin per serve "
+        "as a nuisance parameter; the simulation and every policy but the oracle plan with "
+        "them. The world's true values are known only because the world is a stand-in. The "
+        "racket rebound keeps Table 1 (a serve never touches the racket).",
+        "",
+        "| coefficient | fitted ± 1σ | world (truth) | Table 1 |",
+        "|---|---|---|---|",
+    ]
+    for name, c in calibration["coefficients"].items():
+        sigma = "n/a" if c["sigma"] is None else f"{c['sigma']:.2g}"
+        lines.append(
+            f"| {name} | {c['fitted']:.4g} ± {sigma} | {c['world']:.4g} | {c['table1']:.4g} |"
+        )
+    lines += [
+        "",
+        f"{calibration['recordings_used']} recordings, {calibration['samples']} frames "
+        f"({calibration['outliers']} dropped as outliers), residual RMS x, y, z = {rms} mm.",
+    ]
+    return lines
+
+
 def _mm(x: float | None, digits: int = 0) -> str:
     return "—" if x is None else f"{1e3 * x:.{digits}f}"
 
@@ -367,7 +480,8 @@ def realworld_report(
     lines = ["# spinback: the real-robot study (§V) in the stand-in real world", ""]
     lines += [
         f"The DRL policy is pre-trained in simulation (group {run.get('group')}, "
-        f"{run.get('episodes')} episodes, Table-1 physics, the world's camera), then fine-trained "
+        f"{run.get('episodes')} episodes, {_PHYSICS.get(str(run.get('physics')), 'Table-1')} "
+        "physics, the world's camera), then fine-trained "
         f"online on {run.get('strokes')} real strokes in the stand-in world (rounds of "
         f"{run.get('stroke_batch')}). Every policy then strokes the same "
         f"{run.get('test_strokes')} seeded test strokes (same balls, targets, camera frames and "
@@ -394,7 +508,8 @@ def realworld_report(
             f"{_mm(r['net_height_error_std_m'])} | {r['mean_reward']:.3f} | {fails} |"
         )
     final = by.get("drl-finetuned")
-    within = [c for c in curve if c["strokes"] <= TARGET_STROKES and c["eta"] is not None]
+    # Fine-trained policies only: round 0 is the pre-trained one.
+    within = [c for c in curve if 0 < c["strokes"] <= TARGET_STROKES and c["eta"] is not None]
     best = max(within, key=lambda c: c["eta"]) if within else None
     met = best is not None and best["eta"] >= TARGET_ETA
     lines += [
@@ -430,7 +545,7 @@ def realworld_report(
         "## What limits the DRL policy",
         "",
         "Its deploy function fed other hitting-plane states on the same test strokes (same balls, "
-        "targets, robot errors and Table-1 planning model); the encoder's mean hitting-plane "
+        "targets, robot errors and the study's planning model); the encoder's mean hitting-plane "
         "error against the truth.",
         "",
         "| policy | η as deployed | true position + velocity, actor's spin | encoder's "
@@ -464,7 +579,7 @@ def realworld_report(
         "- **drl-sim / drl-finetuned**: the paper fine-trained on its robot and then tested "
         "(292 strokes); here the test strokes are separate from the fine-tuning strokes.",
         "- **fit**: a physics fit of position, velocity and spin to the camera frames with "
-        "Table-1 physics (not in the paper).",
+        "the study's physics (not in the paper).",
         "- **oracle**: the true hitting-plane state and the world's own physics: the ceiling "
         "left by the robot's execution errors alone.",
         "- The world is a stand-in: physics unlike Table 1 (C_D 0.47, k_M 0.0078, spin decay, "
@@ -477,6 +592,7 @@ def realworld_report(
         "",
     ]
     lines += [f"![{Path(f).stem}]({f})" for f in figures]
+    lines += _calibration_lines(run.get("calibration"))
     lines += ["", "## How this run was made", ""]
     lines.append(f"- command: `{run.get('command', '?')}`")
     lines.append(f"- seed: {run.get('seed', '?')}")
@@ -582,7 +698,8 @@ def run_realworld(
         config: the study's settings.
         checkpoint: a pre-trained run to start from instead of pre-training (its frame
             interval and count must be the world camera's).
-        params: the ball parameters the simulation and the non-oracle policies use (Table 1).
+        params: the ball parameters the simulation and the non-oracle policies use; by default
+            the calibration of stage 0 (Table 1 if ``config.calibration_serves`` is 0).
         world: the stand-in world (default :class:`~spinback.reality.RealityConfig`).
         command: the command line recorded in the report.
         progress: called as the study advances.
@@ -597,20 +714,34 @@ def run_realworld(
     from spinback.learning.policy import DrlPolicy
 
     config = config or RealWorldStudyConfig()
-    params = params or BallParams()
     world = world or RealWorld()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    given = params
     check_study_settings(
         out,
         {
             "study": config.to_dict(),
-            "params": params.to_dict(),
+            "params": None if given is None else given.to_dict(),
             "checkpoint": None if checkpoint is None else str(checkpoint),
             "world": json.loads(json.dumps(dataclasses.asdict(world.config))),
         },
     )
     t0 = time.perf_counter()
+    calibration = None
+    if given is not None:
+        params, physics = given, "given"
+    elif config.calibration_serves > 0:
+        if progress:
+            progress("calibrate", 0, 1)
+        fitted = calibrate_world(world, config.calibration_serves, config.seed)
+        atomic_write_text(out / "calibration.json", json.dumps(fitted.to_dict(), indent=2) + "\n")
+        calibration = _calibration_summary(fitted, config.calibration_serves, world, BallParams())
+        params, physics = fitted.params, "calibrated"
+        if progress:
+            progress("calibrate", 1, 1)
+    else:
+        params, physics = BallParams(), "table1"
     if checkpoint is None:
         run_dir, pretrain_time = _pretrain(out, config, world, params, progress)
     else:
@@ -693,7 +824,9 @@ def run_realworld(
         "figures/learning_curve.png",
         "figures/errors_overlaid.png",
     ]
-    within = [c["eta"] for c in curve if c["strokes"] <= TARGET_STROKES and c["eta"] is not None]
+    within = [
+        c["eta"] for c in curve if 0 < c["strokes"] <= TARGET_STROKES and c["eta"] is not None
+    ]
     run = {
         "command": command,
         "seed": config.seed,
@@ -707,6 +840,8 @@ def run_realworld(
         "finetune_config": config.finetune_config().to_dict(),
         "camera": dataclasses.asdict(world.config.camera),
         "params": params.to_dict(),
+        "physics": physics,
+        "calibration": calibration,
         "world_ball": world.config.ball.to_dict(),
         "target": {
             "eta": TARGET_ETA,

@@ -43,6 +43,7 @@ observations and robot errors.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -50,8 +51,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from spinback.control.types import HitState, Policy, RacketCommand, StrokeDecision, StrokeRequest
+from spinback.data import Trajectory
 from spinback.env.episode import EpisodeResult, TaskBatch, TaskConfig, play, tasks_from_serves
 from spinback.env.groups import Group
+from spinback.env.observe import observe
 from spinback.env.reward import RewardConfig
 from spinback.physics import BallParams
 from spinback.physics._checks import check_range
@@ -250,6 +253,59 @@ class RealWorld:
         serves, spin_type = serve_balls(n, cfg.serving, rng, cfg.ball)
         tasks = tasks_from_serves(serves, self._task, rng, cfg.ball)
         return RealBalls(tasks=tasks, spin_type=spin_type)
+
+    def record_serves(self, n: int, rng: np.random.Generator) -> list[Trajectory]:
+        """A calibration session: the camera watches N serves from the launch to the hitting
+        plane, and no stroke is played (the racket stays clear).
+
+        What a lab records to calibrate its physics (:func:`spinback.calibrate.calibrate`):
+        every frame of each flight, with the camera's noise, and without the dropped frames.
+        Frame k is stamped k / rate (the latency is unknown to the lab; each flight's fitted
+        start state absorbs it). Nothing of the truth is returned.
+
+        Random numbers, in order: the serves (:func:`~spinback.reality.serving.serve_balls`),
+        then the frames' noise and drops (:func:`~spinback.env.observe.observe`).
+
+        Args:
+            n: number of serves, ≥ 1.
+            rng: the generator.
+
+        Returns:
+            N trajectories in the world frame (times s, positions m), labelled with the serve's
+            kind (preset name or ``"deepmind"``), source ``"realworld:serve/<i>"``.
+        """
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+            raise ValueError(f"n must be a positive integer, got {n!r}")
+        cfg = self._config
+        cam = cfg.camera
+        serves, spin_type = serve_balls(int(n), cfg.serving, rng, cfg.ball)
+        # Frames up to the latest hitting-plane crossing; each flight keeps those before its own.
+        n_frames = math.floor((float(serves.hit.t.max()) - cam.latency) / cam.interval) + 1
+        positions = observe(
+            serves,
+            rng,
+            params=cfg.ball,
+            n_points=max(n_frames, 2),
+            interval=cam.interval,
+            noise_mm=cam.noise_mm,
+            drop_prob=cam.drop_prob,
+            latency=cam.latency,
+        )
+        stamps = np.arange(positions.shape[1]) * cam.interval
+        out = []
+        for i in range(int(n)):
+            seen = (stamps + cam.latency <= serves.hit.t[i]) & np.all(
+                np.isfinite(positions[i]), axis=1
+            )
+            out.append(
+                Trajectory(
+                    t=stamps[seen],
+                    positions=positions[i, seen],
+                    source=f"realworld:serve/{i}",
+                    label=str(spin_type[i]),
+                )
+            )
+        return out
 
     def request(self, balls: RealBalls, *, reveal_truth: bool = False) -> StrokeRequest:
         """The policy's input: frames (stamped k/rate), targets, hitting plane.
