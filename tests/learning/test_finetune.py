@@ -141,6 +141,22 @@ def test_actor_climbs_the_fine_tuned_critics(run, played, tuned) -> None:
     assert q["new"] > q["old"]
 
 
+def test_anchor_keeps_the_actor_near_the_pre_trained_one(run, played, tmp_path) -> None:
+    """The behaviour regulariser: the heavier β, the nearer the fine-tuned actor's spin stays
+    to the pre-trained actor's on the logged states (same seed and data otherwise)."""
+    states = transitions_from_log(played, DrlPolicy.load(run)).states
+    with torch.no_grad():
+        start = DrlPolicy.load(run).actor(states)
+    moved = {}
+    for beta in (0.0, 10.0, 1000.0):
+        out = tmp_path / f"anchor{beta:g}"
+        finetune(run, played, out, config=dataclasses.replace(SMALL, anchor_weight=beta), seed=3)
+        with torch.no_grad():
+            moved[beta] = float((DrlPolicy.load(out).actor(states) - start).abs().mean())
+    assert moved[0.0] > moved[10.0] > moved[1000.0]
+    assert moved[1000.0] < 0.1 * moved[0.0]
+
+
 def test_same_seed_same_weights_and_chained_fine_tuning(run, played, tuned, tmp_path) -> None:
     _, out = tuned
     again = tmp_path / "again"
@@ -274,6 +290,8 @@ def test_bad_folders_and_configs(run, played, tmp_path) -> None:
         FinetuneConfig(updates=0)
     with pytest.raises(ValueError, match=r"FinetuneConfig\.lr"):
         FinetuneConfig(lr=-1.0)
+    with pytest.raises(ValueError, match=r"FinetuneConfig\.anchor_weight"):
+        FinetuneConfig(anchor_weight=-0.5)
     with pytest.raises(ValueError, match="unknown FinetuneConfig field"):
         FinetuneConfig.from_dict({"updatez": 3})
     with pytest.raises(ValueError, match="strokes must be a positive integer"):

@@ -179,8 +179,22 @@ class Agent:
             return rng.uniform(-1.0, 1.0, (n, ACTION_SIZE))
         return np.clip(self.act(states) + noise * rng.standard_normal((n, ACTION_SIZE)), -1.0, 1.0)
 
-    def update(self, buffer: ReplayBuffer, rng: np.random.Generator) -> dict[str, float]:
+    def update(
+        self,
+        buffer: ReplayBuffer,
+        rng: np.random.Generator,
+        *,
+        anchor: nn.Module | None = None,
+        anchor_weight: float = 0.0,
+    ) -> dict[str, float]:
         """One critic step on a replay minibatch, and an actor step every ``policy_delay``-th.
+
+        Args:
+            buffer: the replay buffer.
+            rng: draws the minibatch.
+            anchor: a fixed actor to stay near (fine-tuning: the pre-trained one), or None.
+            anchor_weight: β of the actor's extra loss β·mean‖π(s) − π_anchor(s)‖² (the
+                behaviour regulariser of TD3+BC, with the pre-trained actor as behaviour).
 
         Returns:
             ``critic_loss`` (the two critics' summed MSE) and, on actor steps, ``actor_q``
@@ -203,10 +217,14 @@ class Agent:
             pi = self.actor(states)
             q = torch.minimum(self.critic1(states, pi), self.critic2(states, pi))
             actor_loss = -q.mean()
+            if anchor is not None and anchor_weight > 0:
+                with torch.no_grad():
+                    pi_anchor = anchor(states)
+                actor_loss = actor_loss + anchor_weight * ((pi - pi_anchor) ** 2).sum(-1).mean()
             self.actor_optimizer.zero_grad(set_to_none=True)
             actor_loss.backward()  # also fills the critics' grads; zeroed before their next step
             self.actor_optimizer.step()
-            info["actor_q"] = float(-actor_loss.detach())
+            info["actor_q"] = float(q.mean().detach())
         return info
 
     def state_dict(self) -> dict[str, Any]:

@@ -45,6 +45,7 @@ Run folder written by :func:`finetune` (all paths inside it; atomic writes)::
 
 from __future__ import annotations
 
+import copy
 import csv
 import dataclasses
 import io
@@ -117,13 +118,22 @@ class FinetuneConfig:
     come from the pre-trained run's :class:`~spinback.learning.config.TrainConfig`.
     """
 
-    updates: int = 1_000
+    updates: int = 300
     """Critic steps over the logged strokes (the actor steps every ``policy_delay``-th)."""
     batch_size: int = 64
     """Minibatch size, strokes drawn uniformly with replacement from the log."""
-    lr: float = 1e-3
-    """Adam learning rate of actor and critics (the paper's 0.001; fresh optimisers with the
-    run's betas)."""
+    lr: float = 3e-4
+    """Adam learning rate of actor and critics (fresh optimisers with the run's betas). Below
+    the paper's 0.001 of training: with the paper's rate and 1,000 updates on a few hundred
+    strokes, the critics fit their noise and the actor follows (in the stand-in world η fell
+    from 92.4 % pre-trained to 89.6 % after 292 strokes); at 3e-4 and 300 updates η held
+    (92.2 %) while the mean landing bias halved (y −95 → −43 mm) and the mean reward rose."""
+    anchor_weight: float = 5.0
+    """β of the behaviour regulariser β·mean‖π(s) − π₀(s)‖² on the actor's loss, π₀ the
+    pre-trained actor (TD3+BC's idea; the action is the tanh output in [−1, 1]³): the actor
+    moves only as far as the critics' evidence from the few logged strokes outweighs it. 0
+    turns it off. In the stand-in world (seed 1, 292 strokes) η went 90.8 → 89.8 % without it
+    and 90.8 → 90.4 % with β = 5, the mean landing bias y −104 → −82 mm either way."""
     freeze_encoder: bool = True
     """Keep the encoder as pre-trained (module docstring); ``False`` is refused."""
     exploration_noise: float = 0.1
@@ -137,7 +147,7 @@ class FinetuneConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"FinetuneConfig.{name} must be a positive integer, got {value!r}")
-        for name in ("lr", "exploration_noise"):
+        for name in ("lr", "exploration_noise", "anchor_weight"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ValueError(f"FinetuneConfig.{name} must be a number, got {value!r}")
@@ -148,6 +158,10 @@ class FinetuneConfig:
             raise ValueError(
                 "FinetuneConfig.exploration_noise must be non-negative, got "
                 f"{self.exploration_noise!r}"
+            )
+        if not (math.isfinite(self.anchor_weight) and self.anchor_weight >= 0):
+            raise ValueError(
+                f"FinetuneConfig.anchor_weight must be non-negative, got {self.anchor_weight!r}"
             )
         if self.freeze_encoder is not True:
             raise ValueError(
@@ -413,13 +427,14 @@ def _update(
     agent.critic1.load_state_dict(run.critics[0])
     agent.critic2.load_state_dict(run.critics[1])
     before = _fit(agent, data)
+    anchor = copy.deepcopy(agent.actor).eval().requires_grad_(False)
     buffer = data.buffer()
     rng = np.random.default_rng(replay_seq)
     rows: list[tuple[int, float, float]] = []
     losses: list[float] = []
     qs: list[float] = []
     for step in range(1, config.updates + 1):
-        info = agent.update(buffer, rng)
+        info = agent.update(buffer, rng, anchor=anchor, anchor_weight=config.anchor_weight)
         losses.append(info["critic_loss"])
         if "actor_q" in info:
             qs.append(info["actor_q"])
