@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
 from spinback.calibrate.model import RECORDED_TABLE, simulate_at
+from spinback.data import find_bounces
 from spinback.physics import BallParams, Table, acceleration
 
 __all__ = ["FD_STEPS", "StateFit", "fit_flight_state", "initial_guess", "magnus_spin_guess"]
@@ -87,10 +88,9 @@ def magnus_spin_guess(
     """
     t = np.asarray(t, dtype=np.float64)
     x = np.asarray(positions, dtype=np.float64)
-    # Free flight: up to the first local minimum of the height (a bounce), at most n samples.
-    dz = np.diff(x[:, 2])
-    turn = np.flatnonzero((dz[:-1] < 0) & (dz[1:] >= 0))
-    m = min(n, t.size if not turn.size else int(turn[0]) + 1)
+    bounces = find_bounces(t, x, contact_z=params.r)
+    free = int(np.searchsorted(t, bounces[0].t)) if bounces else t.size
+    m = min(n, free)
     if m < 8 or params.k_m <= 0:
         return None
     tau = t[:m] - t[:m].mean()

@@ -126,8 +126,9 @@ class FinetuneConfig:
     """Adam learning rate of actor and critics (fresh optimisers with the run's betas). Below
     the paper's 0.001 of training: with the paper's rate and 1,000 updates on a few hundred
     strokes, the critics fit their noise and the actor follows (in the stand-in world η fell
-    from 92.4 % pre-trained to 89.6 % after 292 strokes); at 3e-4 and 300 updates η held
-    (92.2 %) while the mean landing bias halved (y −95 → −43 mm) and the mean reward rose."""
+    from 92.4 % pre-trained to 89.6 % after 292 strokes); at 3e-4 and 300 updates (no anchor)
+    η held (92.2 %) while the mean landing bias halved (y −95 → −43 mm) and the mean reward
+    rose."""
     anchor_weight: float = 5.0
     """β of the behaviour regulariser β·mean‖π(s) − π₀(s)‖² on the actor's loss, π₀ the
     pre-trained actor (TD3+BC's idea; the action is the tanh output in [−1, 1]³): the actor
