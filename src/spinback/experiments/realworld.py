@@ -76,6 +76,7 @@ __all__ = [
     "TARGET_ETA",
     "TARGET_STROKES",
     "RealWorldStudyConfig",
+    "best_fine_tuned_round",
     "calibrate_world",
     "diagnose",
     "errors_of",
@@ -444,6 +445,13 @@ def _calibration_lines(calibration: Mapping[str, Any] | None) -> list[str]:
     return lines
 
 
+def best_fine_tuned_round(curve: Sequence[Mapping[str, Any]]) -> Mapping[str, Any] | None:
+    """The round of highest test η among the fine-tuned policies within
+    :data:`TARGET_STROKES` strokes (round 0, the pre-trained policy, does not count), or None."""
+    within = [c for c in curve if 0 < c["strokes"] <= TARGET_STROKES and c["eta"] is not None]
+    return max(within, key=lambda c: c["eta"]) if within else None
+
+
 def _mm(x: float | None, digits: int = 0) -> str:
     return "—" if x is None else f"{1e3 * x:.{digits}f}"
 
@@ -508,9 +516,7 @@ def realworld_report(
             f"{_mm(r['net_height_error_std_m'])} | {r['mean_reward']:.3f} | {fails} |"
         )
     final = by.get("drl-finetuned")
-    # Fine-trained policies only: round 0 is the pre-trained one.
-    within = [c for c in curve if 0 < c["strokes"] <= TARGET_STROKES and c["eta"] is not None]
-    best = max(within, key=lambda c: c["eta"]) if within else None
+    best = best_fine_tuned_round(curve)
     met = best is not None and best["eta"] >= TARGET_ETA
     lines += [
         "",
@@ -824,9 +830,7 @@ def run_realworld(
         "figures/learning_curve.png",
         "figures/errors_overlaid.png",
     ]
-    within = [
-        c["eta"] for c in curve if 0 < c["strokes"] <= TARGET_STROKES and c["eta"] is not None
-    ]
+    best = best_fine_tuned_round(curve)
     run = {
         "command": command,
         "seed": config.seed,
@@ -846,8 +850,8 @@ def run_realworld(
         "target": {
             "eta": TARGET_ETA,
             "strokes": TARGET_STROKES,
-            "best_eta_within": max(within) if within else None,
-            "met": bool(within) and max(within) >= TARGET_ETA,
+            "best_eta_within": None if best is None else best["eta"],
+            "met": best is not None and best["eta"] >= TARGET_ETA,
         },
         "paper": PAPER_REAL,
         "wall_time_s": time.perf_counter() - t0,
