@@ -23,6 +23,7 @@ __all__ = [
     "HIT_PLANE",
     "FlightPrediction",
     "constant_velocity_xy",
+    "flight_states",
     "predict_flight",
     "spin_prior",
 ]
@@ -170,6 +171,42 @@ def constant_velocity_xy(trajectory: Trajectory, points: int, t: float) -> Float
     return c[0] * (t - obs.t[0]) + c[1]
 
 
+def flight_states(
+    trajectories: Sequence[Trajectory],
+    params: BallParams,
+    *,
+    noise: float = 0.002,
+    spin_sigma: float = 300.0,
+    min_samples: int = 8,
+) -> list[tuple[str | None, StateFit]]:
+    """The fitted state of each recording's free flight before its first bounce.
+
+    The spin is free (zero-mean prior of σ ``spin_sigma``). Under a given ``params``: spins
+    fitted with another Magnus gain differ (only k_m·ω is seen in flight).
+
+    Args:
+        trajectories: world frame.
+        params: ball parameters of the model.
+        noise: m, σ of a position sample.
+        spin_sigma: rad/s, prior σ of each spin component.
+        min_samples: recordings with fewer samples before the bounce are left out.
+
+    Returns:
+        (label, fit at the first sample) per recording kept, in the order given.
+    """
+    out: list[tuple[str | None, StateFit]] = []
+    for tr in trajectories:
+        bounces = find_bounces(tr.t, tr.positions, contact_z=params.r)
+        pre = tr.t < bounces[0].t if bounces else np.ones(len(tr), dtype=bool)
+        if pre.sum() < min_samples:
+            continue
+        fit = fit_flight_state(
+            tr.t[pre], tr.positions[pre], params, noise=noise, spin_sigma=spin_sigma
+        )
+        out.append((tr.label, fit))
+    return out
+
+
 def spin_prior(
     trajectories: Sequence[Trajectory],
     params: BallParams,
@@ -180,25 +217,16 @@ def spin_prior(
 ) -> dict[str | None, tuple[FloatArray, FloatArray]]:
     """Per class label, the mean and spread of the spins of some (calibration) recordings.
 
-    Each recording's free flight before its first bounce is fitted with the spin free (broad
-    prior ``spin_sigma``); the class prior is the mean and standard deviation over its
-    recordings (σ floored at ``min_sigma``). Under a given ``params``: spins fitted with
-    another Magnus gain differ (only k_m·ω is seen in flight).
+    The spins are those of :func:`flight_states`; the class prior is their mean and standard
+    deviation over the class's recordings (σ floored at ``min_sigma``).
 
     Returns:
         label → (mean (3,), σ (3,)) rad/s; the key None holds all recordings together.
     """
     by_label: dict[str | None, list[FloatArray]] = {}
-    for tr in trajectories:
-        bounces = find_bounces(tr.t, tr.positions, contact_z=params.r)
-        pre = tr.t < bounces[0].t if bounces else np.ones(len(tr), dtype=bool)
-        if pre.sum() < 8:
-            continue
-        fit = fit_flight_state(
-            tr.t[pre], tr.positions[pre], params, noise=noise, spin_sigma=spin_sigma
-        )
-        by_label.setdefault(tr.label, []).append(fit.w)
-        if tr.label is not None:
+    for label, fit in flight_states(trajectories, params, noise=noise, spin_sigma=spin_sigma):
+        by_label.setdefault(label, []).append(fit.w)
+        if label is not None:
             by_label.setdefault(None, []).append(fit.w)
     out: dict[str | None, tuple[FloatArray, FloatArray]] = {}
     for label, ws in by_label.items():
