@@ -13,7 +13,7 @@ from spinback.data import Trajectory
 from spinback.physics import BallParams
 from tests.physics.reference import flight_positions
 
-__all__ = ["flight_positions", "synthetic_recordings"]
+__all__ = ["flight_positions", "lab_states", "synthetic_recordings"]
 
 
 def synthetic_recordings(
@@ -54,3 +54,15 @@ def synthetic_recordings(
         )
         out.append((traj, t_b / clock, p_b, w))
     return out
+
+
+def lab_states(rng: np.random.Generator, n: int = 30) -> np.ndarray:
+    """(n, 9) launcher-like start states (p₀ m, v₀ m/s, ω rad/s) as in synthetic_recordings."""
+    p0 = np.column_stack(
+        [rng.uniform(-0.2, 0.2, n), rng.uniform(-1.4, -1.3, n), rng.uniform(0.25, 0.35, n)]
+    )
+    v0 = np.column_stack(
+        [rng.uniform(-0.3, 0.3, n), rng.uniform(4.5, 6, n), rng.uniform(1.2, 2.2, n)]
+    )
+    w = rng.uniform(-100, 100, (n, 3))
+    return np.hstack([p0, v0, w])
