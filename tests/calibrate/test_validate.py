@@ -50,3 +50,24 @@ def test_markdown_tables(report) -> None:
     assert "| C_d | 0.5 |" in coef and "mpi_ball_prediction" in coef
     err = errors_markdown(report)
     assert err.count("\n") == 4 and "**all**" in err
+
+
+def test_a_handed_in_predictor_sees_only_the_first_points() -> None:
+    data = load_datasets([fixture_path("mpi_ball_prediction", "mn5008_topspin.hdf5")])
+    calls = []
+
+    def last_seen_point(cal_set, calibration, test_set, points):
+        calls.append((len(cal_set), calibration, [len(tr) for tr in test_set], points))
+        return [tr.positions[-1, :2] for tr in test_set]
+
+    report = validate(data, points=12, predictors={"last_point": last_seen_point})
+    ((n_cal, calibration, lengths, points),) = calls
+    (recs,) = data.values()
+    assert points == 12 and set(lengths) == {12} and n_cal == len(split_alternating(recs)[0])
+    assert calibration is report.calibrations["mpi_ball_prediction"]
+    assert report.methods == (*METHODS, "last_point")
+    assert "last_point median / p95" in errors_markdown(report)
+    with pytest.raises(ValueError, match="taken by built-in"):
+        validate(data, predictors={"table1": last_seen_point})
+    with pytest.raises(ValueError, match="0 predictions"):
+        validate(data, predictors={"none": lambda *_: []})

@@ -20,6 +20,11 @@ Methods compared (:data:`METHODS`):
 * ``constant_velocity``: a straight line through the N samples, scored at the recorded
   bounce time (it cannot predict the time).
 
+Further methods can be handed in (``validate(..., predictors=...)``, a :data:`BouncePredictor`
+each): they receive the calibration half with its calibration and the test recordings cut to
+their first N samples, so that they cannot see what they predict. The learned encoder
+(:class:`spinback.learning.bounce.EncoderBouncePredictor`, column ``encoder``) is one.
+
 Predicted flights use :data:`RECORDED_TABLE` (a net-free plane): the horizontal placement of
 the lab frames is uncertain by up to 0.2 m (spinback.data.frames), so a real net and table edge
 would be in uncertain places; the bounce point error does not depend on that placement.
@@ -27,11 +32,12 @@ would be in uncertain places; the bounce point error does not depend on that pla
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from spinback.calibrate.fit import Calibration, CalibrationConfig, calibrate
 from spinback.calibrate.model import RECORDED_TABLE
@@ -39,8 +45,11 @@ from spinback.calibrate.predict import constant_velocity_xy, predict_flight, spi
 from spinback.data import FIXTURES, Trajectory, find_bounces, load_trajectories
 from spinback.physics import BallParams
 
+FloatArray = NDArray[np.float64]
+
 __all__ = [
     "METHODS",
+    "BouncePredictor",
     "ErrorStats",
     "ValidationReport",
     "bounce_errors",
@@ -53,6 +62,13 @@ __all__ = [
 
 METHODS = ("calibrated", "per_class", "table1", "no_spin", "constant_velocity")
 
+#: A further method of :func:`validate`: (calibration recordings, their calibration, test
+#: recordings cut to their first N samples, N) → the predicted first-bounce (x, y) in m, (2,),
+#: of each test recording, or None where it predicts none.
+BouncePredictor = Callable[
+    [Sequence[Trajectory], Calibration, Sequence[Trajectory], int], list[FloatArray | None]
+]
+
 
 @dataclass(frozen=True)
 class ErrorStats:
@@ -61,7 +77,7 @@ class ErrorStats:
     Attributes:
         dataset: data set name.
         label: class label (``"all"`` for the whole data set).
-        method: one of :data:`METHODS`.
+        method: one of :data:`METHODS` or a predictor's name.
         n: predictions scored.
         n_failed: predictions without a bounce (counted, not scored).
         median_mm: median distance between predicted and recorded (x, y), mm.
@@ -84,6 +100,7 @@ class ValidationReport:
     Attributes:
         points: samples used per prediction.
         split: how recordings were split.
+        methods: the methods compared, in table order.
         calibrations: data set → the calibration on its calibration half.
         rows: error statistics per data set, class and method.
         skipped: data set → test recordings without a recorded bounce after the N samples.
@@ -92,6 +109,7 @@ class ValidationReport:
 
     points: int
     split: str
+    methods: tuple[str, ...]
     calibrations: dict[str, Calibration]
     rows: tuple[ErrorStats, ...]
     skipped: dict[str, int]
@@ -102,6 +120,7 @@ class ValidationReport:
         return {
             "points": self.points,
             "split": self.split,
+            "methods": list(self.methods),
             "calibrations": {k: c.to_dict() for k, c in self.calibrations.items()},
             "errors": [r.__dict__ for r in self.rows],
             "skipped": self.skipped,
@@ -194,6 +213,25 @@ def _per_class_errors(
     return errs
 
 
+def _predictor_errors(
+    predictor: BouncePredictor,
+    cal_set: Sequence[Trajectory],
+    calibration: Calibration,
+    test_set: Sequence[Trajectory],
+    points: int,
+) -> list[tuple[str | None, float | None]]:
+    r = calibration.params.r
+    scored = [(tr, truth) for tr in test_set if (truth := _truth(tr, points, r)) is not None]
+    seen = [tr.first(points) for tr, _ in scored]
+    predicted = predictor(cal_set, calibration, seen, points)
+    if len(predicted) != len(seen):
+        raise ValueError(f"a predictor returned {len(predicted)} predictions for {len(seen)}")
+    return [
+        (tr.label, None if xy is None else float(np.linalg.norm(xy - truth.position[:2])))
+        for (tr, truth), xy in zip(scored, predicted, strict=True)
+    ]
+
+
 def _stats(dataset: str, label: str, method: str, errs: list[float | None]) -> ErrorStats:
     ok = np.array([e for e in errs if e is not None])
     return ErrorStats(
@@ -213,6 +251,7 @@ def validate(
     points: int = 20,
     config: CalibrationConfig | None = None,
     base: BallParams | None = None,
+    predictors: Mapping[str, BouncePredictor] | None = None,
 ) -> ValidationReport:
     """Calibrate on half of each data set, predict the other half's bounces from N samples.
 
@@ -221,11 +260,18 @@ def validate(
         points: samples per prediction.
         config: calibration settings.
         base: Table 1 (default) or another baseline set of coefficients.
+        predictors: further methods, name → :data:`BouncePredictor` (columns after
+            :data:`METHODS`).
 
     Returns:
         The report (also holds each data set's calibration).
     """
     base = base or BallParams()
+    extra = dict(predictors or {})
+    clash = [name for name in extra if name in METHODS]
+    if clash:
+        raise ValueError(f"predictor names {clash} are taken by built-in methods")
+    methods = (*METHODS, *extra)
     rows: list[ErrorStats] = []
     cals: dict[str, Calibration] = {}
     skipped: dict[str, int] = {}
@@ -241,8 +287,10 @@ def validate(
             "constant_velocity": (calib.params, None),
         }
         labels = sorted({str(tr.label) for tr in test_set})
-        for method in METHODS:
-            if method == "per_class":
+        for method in methods:
+            if method in extra:
+                errs = _predictor_errors(extra[method], cal_set, calib, test_set, points)
+            elif method == "per_class":
                 errs = _per_class_errors(cal_set, test_set, base, points)
             else:
                 params, priors = per_params[method]
@@ -256,6 +304,7 @@ def validate(
     return ValidationReport(
         points=points,
         split="alternating index within each class of each file: even calibrate, odd predict",
+        methods=methods,
         calibrations=cals,
         rows=tuple(rows),
         skipped=skipped,
@@ -332,8 +381,9 @@ def coefficients_markdown(report: ValidationReport, base: BallParams | None = No
 
 def errors_markdown(report: ValidationReport) -> str:
     """Markdown table: bounce-point error (median / p95 mm, n) per data set, class and method."""
-    head = "| data set | class | n | " + " | ".join(f"{m} median / p95" for m in METHODS) + " |"
-    lines = [head, "|---|---|---|" + "---|" * len(METHODS)]
+    methods = report.methods
+    head = "| data set | class | n | " + " | ".join(f"{m} median / p95" for m in methods) + " |"
+    lines = [head, "|---|---|---|" + "---|" * len(methods)]
     keyed = {(r.dataset, r.label, r.method): r for r in report.rows}
     seen: list[tuple[str, str]] = []
     for r in report.rows:
@@ -342,7 +392,7 @@ def errors_markdown(report: ValidationReport) -> str:
     for ds, lab in seen:
         cells = []
         n = 0
-        for m in METHODS:
+        for m in methods:
             r = keyed[(ds, lab, m)]
             n = max(n, r.n + r.n_failed)
             if r.median_mm is None or r.p95_mm is None:
