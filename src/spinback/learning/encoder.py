@@ -131,15 +131,24 @@ class TrajectoryEncoder(nn.Module):
     """LSTM over normalised observations → 50-d state, and a head → hitting-plane state.
 
     The head's outputs are standardised: ``target_mean`` and ``target_std`` (buffers, set from
-    the pre-training data by :func:`pretrain_encoder`) map them to SI units.
+    the pre-training data by :func:`pretrain_encoder`) map them to SI units. ``outputs`` is
+    the head's width: 6 for the hitting-plane state (:func:`hit_targets`), another width for
+    another target (the first bounce of :mod:`spinback.learning.bounce`).
     """
 
-    def __init__(self, hidden: int = 50, head_hidden: tuple[int, ...] = (64, 64)) -> None:
+    def __init__(
+        self,
+        hidden: int = 50,
+        head_hidden: tuple[int, ...] = (64, 64),
+        outputs: int = len(_TARGETS),
+    ) -> None:
         super().__init__()
+        if outputs < 1:
+            raise ValueError(f"outputs must be positive, got {outputs!r}")
         self.lstm = nn.LSTM(input_size=3, hidden_size=hidden, batch_first=True)
-        self.head = mlp([hidden, *head_hidden, len(_TARGETS)], activation=nn.Tanh)
-        self.register_buffer("target_mean", torch.zeros(len(_TARGETS)))
-        self.register_buffer("target_std", torch.ones(len(_TARGETS)))
+        self.head = mlp([hidden, *head_hidden, outputs], activation=nn.Tanh)
+        self.register_buffer("target_mean", torch.zeros(outputs))
+        self.register_buffer("target_std", torch.ones(outputs))
 
     @property
     def state_size(self) -> int:
@@ -157,8 +166,13 @@ class TrajectoryEncoder(nn.Module):
         return h, self.head(h)
 
     def to_si(self, prediction: torch.Tensor) -> torch.Tensor:
-        """Standardised head output → x, z (m), v (m/s), t (s)."""
+        """Standardised head output → the targets' units (hitting plane: x, z m, v m/s, t s)."""
         return prediction * self.target_std + self.target_mean
+
+    @torch.no_grad()
+    def predict(self, x: NDArray[np.float32]) -> FloatArray:
+        """The head's prediction in the targets' units, (N, outputs), of normalised inputs."""
+        return self.to_si(self(torch.from_numpy(x))[1]).double().numpy()
 
     @torch.no_grad()
     def encode(self, x: NDArray[np.float32], y_hit: float) -> tuple[torch.Tensor, HitState]:
@@ -239,7 +253,7 @@ def pretrain_encoder(
     Args:
         encoder: the module, trained in place (its target buffers are set here).
         x: (N, K, 3) normalised inputs.
-        targets: (N, 6) from :func:`hit_targets`.
+        targets: (N, outputs) in SI units, e.g. (N, 6) from :func:`hit_targets`.
         steps: joint steps.
         head_steps: head-only steps.
         batch: minibatch size.
