@@ -55,7 +55,8 @@ def test_validate_tables(tmp_path) -> None:
     md = tmp_path / "tables.md"
     js = tmp_path / "report.json"
     res = CliRunner().invoke(
-        app, ["validate", "--data", TOPSPIN, "--markdown", str(md), "--json", str(js)]
+        app,
+        ["validate", "--data", TOPSPIN, "--no-encoder", "--markdown", str(md), "--json", str(js)],
     )
     assert res.exit_code == 0, res.output
     doc = json.loads(js.read_text())
@@ -63,3 +64,30 @@ def test_validate_tables(tmp_path) -> None:
     methods = {e["method"] for e in doc["errors"]}
     assert methods == {"calibrated", "per_class", "table1", "no_spin", "constant_velocity"}
     assert "| coefficient |" in md.read_text() and "| data set |" in md.read_text()
+
+
+def test_validate_with_the_encoder(tmp_path) -> None:
+    js = tmp_path / "report.json"
+    robot = str(fixture_path("mpi_ball_prediction", "no_spin_robot_simple.hdf5"))
+    res = CliRunner().invoke(
+        app,
+        [
+            "validate",
+            "--data",
+            robot,
+            "--encoder-flights",
+            "500",
+            "--encoder-steps",
+            "200",
+            "--json",
+            str(js),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    doc = json.loads(js.read_text())
+    assert doc["methods"][-1] == "encoder"
+    (row,) = [e for e in doc["errors"] if e["method"] == "encoder" and e["label"] == "all"]
+    assert row["n"] > 10 and row["median_mm"] > 0
+    # Too few calibration flights for the encoder's start-state density: a clear error.
+    res = CliRunner().invoke(app, ["validate", "--data", TOPSPIN])
+    assert res.exit_code != 0 and "--no-encoder" in res.output

@@ -9,7 +9,7 @@ import typer
 from rich.table import Table
 
 from spinback.calibrate import (
-    METHODS,
+    BouncePredictor,
     CalibrationConfig,
     coefficients_markdown,
     errors_markdown,
@@ -34,27 +34,62 @@ def main(
     markdown: Annotated[
         Path | None, typer.Option(help="Write the coefficient and error tables (markdown).")
     ] = None,
+    encoder: Annotated[
+        bool,
+        typer.Option(
+            help="Add the LSTM encoder, pre-trained on flights simulated from each data set's "
+            "calibration half (about 15 s per data set)."
+        ),
+    ] = True,
+    encoder_flights: Annotated[
+        int, typer.Option(min=100, help="Simulated flights per data set for the encoder.")
+    ] = 20_000,
+    encoder_steps: Annotated[
+        int,
+        typer.Option(min=0, help="Encoder training steps (then half as many for its head)."),
+    ] = 2_000,
+    seed: Annotated[int, typer.Option(min=0, help="Seeds the encoder's flights and weights.")] = 0,
 ) -> None:
     """Calibrate on half of each data set and predict the other half's bounces."""
     base = load_params(params)
+    predictors: dict[str, BouncePredictor] = {}
+    if encoder:
+        # torch stays out of `spinback --help`
+        from spinback.learning.bounce import BounceEncoderConfig, EncoderBouncePredictor
+
+        predictors["encoder"] = EncoderBouncePredictor(
+            BounceEncoderConfig(
+                flights=encoder_flights,
+                steps=encoder_steps,
+                head_steps=encoder_steps // 2,
+                seed=seed,
+            )
+        )
     try:
-        report = validate(load_datasets(data), points=points, config=CalibrationConfig(), base=base)
+        report = validate(
+            load_datasets(data),
+            points=points,
+            config=CalibrationConfig(),
+            base=base,
+            predictors=predictors,
+        )
     except (DataError, ValueError, FileNotFoundError) as exc:
-        raise typer.BadParameter(str(exc)) from exc
+        hint = " (--no-encoder leaves it out)" if "encoder" in str(exc) else ""
+        raise typer.BadParameter(f"{exc}{hint}") from exc
     table = Table(title=f"bounce error from the first {points} points, mm (median / p95)")
-    for col in ("data set", "class", "n", *METHODS):
+    for col in ("data set", "class", "n", *report.methods):
         table.add_column(col)
     keyed = {(r.dataset, r.label, r.method): r for r in report.rows}
     for ds, lab in dict.fromkeys((r.dataset, r.label) for r in report.rows):
         cells = []
-        for m in METHODS:
+        for m in report.methods:
             r = keyed[(ds, lab, m)]
             cells.append(
                 "—"
                 if r.median_mm is None or r.p95_mm is None
                 else f"{r.median_mm:.0f} / {r.p95_mm:.0f}"
             )
-        table.add_row(ds, lab, str(keyed[(ds, lab, METHODS[0])].n), *cells)
+        table.add_row(ds, lab, str(keyed[(ds, lab, report.methods[0])].n), *cells)
     console.print(table)
     console.print(coefficients_markdown(report, base))
     console.print(f"split: {report.split}; skipped (no recorded bounce): {report.skipped}")
