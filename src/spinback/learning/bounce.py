@@ -9,6 +9,12 @@ first frame, x, y) instead of the hitting-plane state: the recordings end near t
 the contact is what :func:`spinback.calibrate.validate` scores. Nothing of the recordings it is
 scored on is seen in training.
 
+The simulated noise is the calibration's per-axis residual scatter, model error included, not
+the camera's scatter about a 20-point fit (about 3× smaller): it makes the encoder tolerant of
+what the model gets wrong. Measured on the shipped data (seeds 0 and 1), the smaller noise
+raised the median real bounce error from 38 / 33 to 44 / 50 mm (launcher) and from 14 / 16 to
+23 / 29 mm (ball gun).
+
 :class:`EncoderBouncePredictor` plugs this into ``validate`` as the ``encoder`` column.
 """
 
