@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from spinback.calibrate import (
+    TooFewFlightsError,
     calibrate,
     load_datasets,
     split_alternating,
@@ -61,7 +62,7 @@ def test_predictor_on_real_balls_is_seeded_and_sees_only_the_first_points(robot_
     for a, b in zip(first, again, strict=True):
         assert a is not None and a.shape == (2,) and np.all(np.isfinite(a))
         np.testing.assert_array_equal(a, b)
-    with pytest.raises(ValueError, match="at least 10 recorded flights"):
+    with pytest.raises(TooFewFlightsError, match="at least 10 recorded flights"):
         predictor(cal_set[:6], calibration, seen, 20)
 
 

@@ -23,6 +23,7 @@ from spinback.calibrate.predict import (
 )
 from spinback.calibrate.synthetic import (
     SyntheticFlights,
+    TooFewFlightsError,
     frame_interval,
     synthetic_flights,
     uniform_frames,
@@ -52,6 +53,7 @@ __all__ = [
     "FlightPrediction",
     "StateFit",
     "SyntheticFlights",
+    "TooFewFlightsError",
     "ValidationReport",
     "bounce_errors",
     "calibrate",

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from spinback.calibrate.fit_state import StateFit, fit_flight_state
+from spinback.calibrate.model import PREDICTION_DT, PREDICTION_T_MAX
 from spinback.data import Trajectory, find_bounces
 from spinback.physics import BallParams, FlightStatus, Table, fly
 
@@ -31,8 +32,6 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 HIT_PLANE = 1.57  # m, physics.md §4
-_T_MAX = 3.0  # s, longest predicted flight
-_DT = 0.002  # s, RK4 step of the prediction (0.14 mm at 8 ms per physics.md §2)
 
 
 @dataclass(frozen=True)
@@ -119,7 +118,16 @@ def predict_flight(
         spin_sigma=spin_sigma,
         fit_spin=fit_spin,
     )
-    land = fly(fit.p0, fit.v0, fit.w, params, table=table, dt=_DT, t_max=_T_MAX, stop_on_table=True)
+    land = fly(
+        fit.p0,
+        fit.v0,
+        fit.w,
+        params,
+        table=table,
+        dt=PREDICTION_DT,
+        t_max=PREDICTION_T_MAX,
+        stop_on_table=True,
+    )
     bounce_t = bounce_xy = None
     if land.status[0] == FlightStatus.LANDED:
         bounce_t = fit.t0 + float(land.t[0])
@@ -130,8 +138,8 @@ def predict_flight(
         fit.w,
         params,
         table=table,
-        dt=_DT,
-        t_max=_T_MAX,
+        dt=PREDICTION_DT,
+        t_max=PREDICTION_T_MAX,
         y_stop=hit_plane,
         y_direction=1,
     )

@@ -22,12 +22,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.stats import gaussian_kde
 
-from spinback.calibrate.model import RECORDED_TABLE, simulate_at
+from spinback.calibrate.model import (
+    PREDICTION_DT,
+    PREDICTION_T_MAX,
+    RECORDED_TABLE,
+    simulate_at,
+)
 from spinback.data import Trajectory
 from spinback.physics import BallParams, FlightStatus, fly
 
 __all__ = [
     "SyntheticFlights",
+    "TooFewFlightsError",
     "frame_interval",
     "synthetic_flights",
     "uniform_frames",
@@ -35,8 +41,9 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-_DT = 0.002  # s, RK4 step of the labelling flight (as spinback.calibrate.predict)
-_T_MAX = 3.0  # s
+
+class TooFewFlightsError(ValueError):
+    """Too few recorded flights to draw simulated ones around them."""
 
 
 @dataclass(frozen=True)
@@ -100,7 +107,7 @@ def synthetic_flights(
     if s.ndim != 2 or s.shape[1] != 9:
         raise ValueError(f"states must be (S, 9), got shape {s.shape}")
     if s.shape[0] <= 9:
-        raise ValueError(f"a 9-d density needs more than 9 states, got {s.shape[0]}")
+        raise TooFewFlightsError(f"a 9-d density needs more than 9 states, got {s.shape[0]}")
     if not np.all(np.isfinite(s)):
         raise ValueError("states must be finite")
     if n < 1 or points < 2:
@@ -114,7 +121,16 @@ def synthetic_flights(
     p0, v0, w = drawn[:, :3], drawn[:, 3:6], drawn[:, 6:]
     times = np.broadcast_to(np.arange(points) * frame_interval, (n, points))
     seen = simulate_at(p0, v0, w, times, params) + rng.normal(size=(n, points, 3)) * sigma
-    land = fly(p0, v0, w, params, table=RECORDED_TABLE, dt=_DT, t_max=_T_MAX, stop_on_table=True)
+    land = fly(
+        p0,
+        v0,
+        w,
+        params,
+        table=RECORDED_TABLE,
+        dt=PREDICTION_DT,
+        t_max=PREDICTION_T_MAX,
+        stop_on_table=True,
+    )
     keep = (land.status == FlightStatus.LANDED) & (land.t > times[0, -1])
     return SyntheticFlights(
         positions=seen[keep],

@@ -11,6 +11,7 @@ from rich.table import Table
 from spinback.calibrate import (
     BouncePredictor,
     CalibrationConfig,
+    TooFewFlightsError,
     coefficients_markdown,
     errors_markdown,
     load_datasets,
@@ -73,9 +74,10 @@ def main(
             base=base,
             predictors=predictors,
         )
+    except TooFewFlightsError as exc:
+        raise typer.BadParameter(f"{exc} (--no-encoder leaves the encoder out)") from exc
     except (DataError, ValueError, FileNotFoundError) as exc:
-        hint = " (--no-encoder leaves it out)" if "encoder" in str(exc) else ""
-        raise typer.BadParameter(f"{exc}{hint}") from exc
+        raise typer.BadParameter(str(exc)) from exc
     table = Table(title=f"bounce error from the first {points} points, mm (median / p95)")
     for col in ("data set", "class", "n", *report.methods):
         table.add_column(col)

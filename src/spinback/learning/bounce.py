@@ -31,6 +31,7 @@ from spinback.calibrate import Calibration
 from spinback.calibrate.predict import flight_states
 from spinback.calibrate.synthetic import (
     SyntheticFlights,
+    TooFewFlightsError,
     frame_interval,
     synthetic_flights,
     uniform_frames,
@@ -175,10 +176,10 @@ class EncoderBouncePredictor:
         params = calibration.params
         fits = flight_states(calibration_set, params)
         if len(fits) <= 9:
-            raise ValueError(
+            raise TooFewFlightsError(
                 f"the encoder's simulated flights are drawn around the calibration flights' "
                 f"9-d start states: it needs at least 10 recorded flights with 8 samples before "
-                f"the bounce, got {len(fits)} (leave the encoder out for so small a data set)"
+                f"the bounce, got {len(fits)}"
             )
         states = np.array([np.concatenate([fit.p0, fit.v0, fit.w]) for _, fit in fits])
         interval = frame_interval(calibration_set)
