@@ -39,7 +39,7 @@ def main(
         bool,
         typer.Option(
             help="Add the LSTM encoder, pre-trained on flights simulated from each data set's "
-            "calibration half (about 15 s per data set)."
+            "calibration half (about 20 s per data set on 2 cores)."
         ),
     ] = True,
     encoder_flights: Annotated[
