@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -118,31 +119,15 @@ def predict_flight(
         spin_sigma=spin_sigma,
         fit_spin=fit_spin,
     )
-    land = fly(
-        fit.p0,
-        fit.v0,
-        fit.w,
-        params,
-        table=table,
-        dt=PREDICTION_DT,
-        t_max=PREDICTION_T_MAX,
-        stop_on_table=True,
+    fly_fitted = partial(
+        fly, fit.p0, fit.v0, fit.w, params, table=table, dt=PREDICTION_DT, t_max=PREDICTION_T_MAX
     )
+    land = fly_fitted(stop_on_table=True)
     bounce_t = bounce_xy = None
     if land.status[0] == FlightStatus.LANDED:
         bounce_t = fit.t0 + float(land.t[0])
         bounce_xy = land.p[0, :2].copy()
-    reach = fly(
-        fit.p0,
-        fit.v0,
-        fit.w,
-        params,
-        table=table,
-        dt=PREDICTION_DT,
-        t_max=PREDICTION_T_MAX,
-        y_stop=hit_plane,
-        y_direction=1,
-    )
+    reach = fly_fitted(y_stop=hit_plane, y_direction=1)
     hit_t = hit_p = hit_v = None
     if reach.status[0] == FlightStatus.PLANE:
         hit_t = fit.t0 + float(reach.t[0])
