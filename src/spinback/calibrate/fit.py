@@ -229,13 +229,10 @@ def params_from_gains(base: BallParams, **gains: float) -> BallParams:
 
 
 def _gain(base: BallParams, name: str) -> float:
-    return {
-        "k_d": base.k_d,
-        "k_m": base.k_m,
-        "e_n": base.e_n,
-        "mu": base.mu,
-        "spin_decay": base.spin_decay,
-    }[name]
+    """The base value of a fittable global (a :data:`GLOBALS` name; k_d and k_m are derived)."""
+    if name not in GLOBALS:
+        raise ValueError(f"unknown coefficient {name!r}")
+    return float(getattr(base, name))
 
 
 def calibration_window(

@@ -82,6 +82,7 @@ __all__ = [
     "errors_of",
     "figure_deviations",
     "figure_learning_curve",
+    "fine_tuning_target",
     "realworld_report",
     "run_realworld",
     "world_test_rng",
@@ -452,6 +453,19 @@ def best_fine_tuned_round(curve: Sequence[Mapping[str, Any]]) -> Mapping[str, An
     return max(within, key=lambda c: c["eta"]) if within else None
 
 
+def fine_tuning_target(curve: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """JSON-ready: the target (η ≥ :data:`TARGET_ETA` within :data:`TARGET_STROKES` strokes),
+    the best fine-tuned round's η and strokes (None if none), and whether it is met."""
+    best = best_fine_tuned_round(curve)
+    return {
+        "eta": TARGET_ETA,
+        "strokes": TARGET_STROKES,
+        "best_eta_within": None if best is None else best["eta"],
+        "best_strokes": None if best is None else best["strokes"],
+        "met": best is not None and best["eta"] >= TARGET_ETA,
+    }
+
+
 def _mm(x: float | None, digits: int = 0) -> str:
     return "—" if x is None else f"{1e3 * x:.{digits}f}"
 
@@ -516,8 +530,7 @@ def realworld_report(
             f"{_mm(r['net_height_error_std_m'])} | {r['mean_reward']:.3f} | {fails} |"
         )
     final = by.get("drl-finetuned")
-    best = best_fine_tuned_round(curve)
-    met = best is not None and best["eta"] >= TARGET_ETA
+    target = fine_tuning_target(curve)
     lines += [
         "",
         "The paper's 'x-axis average landing deviation' (72 mm DRL, 209 mm traditional) is set "
@@ -527,12 +540,13 @@ def realworld_report(
         "## Target: η ≥ 90 % within 300 real strokes",
         "",
     ]
-    if best is None:
+    if target["best_eta_within"] is None:
         lines.append("Not measured (no fine-tuning round within 300 strokes).")
     else:
         lines.append(
-            f"**{'Met' if met else 'Not met'}.** Best test η within {TARGET_STROKES} strokes: "
-            f"{_pct(best['eta'])} after {best['strokes']} strokes; the final fine-tuned policy "
+            f"**{'Met' if target['met'] else 'Not met'}.** Best test η within {TARGET_STROKES} "
+            f"strokes: {_pct(target['best_eta_within'])} after {target['best_strokes']} "
+            f"strokes; the final fine-tuned policy "
             f"({curve[-1]['strokes']} strokes): {_pct(final['eta'] if final else None)}; "
             f"pre-trained only: {_pct(by['drl-sim']['eta'] if 'drl-sim' in by else None)}; "
             f"the oracle's ceiling: {_pct(by['oracle']['eta'] if 'oracle' in by else None)}."
@@ -830,7 +844,6 @@ def run_realworld(
         "figures/learning_curve.png",
         "figures/errors_overlaid.png",
     ]
-    best = best_fine_tuned_round(curve)
     run = {
         "command": command,
         "seed": config.seed,
@@ -847,12 +860,7 @@ def run_realworld(
         "physics": physics,
         "calibration": calibration,
         "world_ball": world.config.ball.to_dict(),
-        "target": {
-            "eta": TARGET_ETA,
-            "strokes": TARGET_STROKES,
-            "best_eta_within": None if best is None else best["eta"],
-            "met": best is not None and best["eta"] >= TARGET_ETA,
-        },
+        "target": fine_tuning_target(curve),
         "paper": PAPER_REAL,
         "wall_time_s": time.perf_counter() - t0,
         "pretrain_time_s": pretrain_time,
