@@ -122,6 +122,16 @@ FrameOption = Annotated[
     ),
 ]
 
+#: ``--topic``: the topic of a ROS 2 MCAP file.
+TopicOption = Annotated[
+    str | None,
+    typer.Option(
+        "--topic",
+        help="Topic of a .mcap file's geometry_msgs/msg/PointStamped ball positions "
+        "(default: its only PointStamped topic).",
+    ),
+]
+
 
 def lab_units(units: str | None) -> str | None:
     """``--units`` checked."""

@@ -22,6 +22,7 @@ from spinback.calibrate import (
 )
 from spinback.cli._common import (
     FrameOption,
+    TopicOption,
     UnitsOption,
     check_output,
     console,
@@ -39,7 +40,7 @@ _PUBLISHED = {"C_d": "≈ 0.47", "k_m": "0.0076-0.0081", "e_n": "0.88-0.93"}
 def main(
     data: Annotated[
         list[Path],
-        typer.Option(help="Recording file or folder (.csv, .hdf5, .zip); repeat for more."),
+        typer.Option(help="Recording file or folder (.csv, .hdf5, .zip, .mcap); repeat for more."),
     ],
     out: Annotated[Path, typer.Option(help="Write the calibrated BallParams JSON here.")],
     params: Annotated[
@@ -80,12 +81,13 @@ def main(
     noise_mm: Annotated[float, typer.Option(help="σ of one position sample, mm.")] = 2.0,
     units: UnitsOption = None,
     frame: FrameOption = None,
+    topic: TopicOption = None,
 ) -> None:
     """Calibrate the flight and table-rebound coefficients; print them with uncertainties."""
     check_output(out, "--out", [*data, params])
     base = load_params(params)
     try:
-        trajs = load_trajectories(data, units=lab_units(units), frame=lab_frame(frame))
+        trajs = load_trajectories(data, units=lab_units(units), frame=lab_frame(frame), topic=topic)
         if label:
             trajs = [tr for tr in trajs if tr.label in label]
         if half != "all":

@@ -10,6 +10,7 @@ import typer
 from spinback.calibrate import HIT_PLANE, predict_flight
 from spinback.cli._common import (
     FrameOption,
+    TopicOption,
     UnitsOption,
     check_output,
     console,
@@ -20,7 +21,7 @@ from spinback.cli._common import (
     read_json_object,
     write_json,
 )
-from spinback.data import DataError, read_csv
+from spinback.data import DataError, read_recording
 
 #: Rows read per point fitted (room for dropped gross outliers).
 _ROWS_PER_POINT = 4
@@ -66,7 +67,10 @@ def _three_numbers(x: object) -> bool:
 
 def main(
     trajectory: Annotated[
-        Path, typer.Option(help="Trajectory CSV (t,x,y,z; world frame unless --frame).")
+        Path,
+        typer.Option(
+            help="Trajectory CSV (t,x,y,z; world frame unless --frame) or ROS 2 MCAP file."
+        ),
     ],
     json_out: Annotated[
         Path, typer.Option("--json", help="Write the prediction JSON here (- for stdout).")
@@ -87,6 +91,7 @@ def main(
     hit_plane: Annotated[float, typer.Option(help="y of the hitting plane, m.")] = HIT_PLANE,
     units: UnitsOption = None,
     frame: FrameOption = None,
+    topic: TopicOption = None,
 ) -> None:
     """Fit the first samples with the physics; predict the bounce and the hit state."""
     json_to_stdout(json_out)
@@ -95,11 +100,12 @@ def main(
     mean, sigma = _label_prior(params, label)
     try:
         # Only the first rows are fitted: a huge recording costs no more than a short one.
-        traj = read_csv(
+        traj = read_recording(
             trajectory,
             units=lab_units(units),
             frame=lab_frame(frame),
             max_rows=_ROWS_PER_POINT * points + 100,
+            topic=topic,
         )
         pred = predict_flight(
             traj,
@@ -114,6 +120,8 @@ def main(
     except (DataError, ValueError, OSError) as exc:
         raise typer.BadParameter(str(exc)) from exc
     result = pred.to_json()
+    if trajectory.suffix.lower() == ".mcap":
+        console.print(f"read {traj.source} ({traj.frame.notes})")
     if pred.bounce_t is not None and pred.bounce_xy is not None:
         x, y = pred.bounce_xy
         console.print(f"bounce at t = {pred.bounce_t:.4f} s, (x, y) = ({x:.4f}, {y:.4f}) m")

@@ -11,7 +11,7 @@ import typer
 def main(
     data: Annotated[
         list[Path],
-        typer.Option(help="Recording file or folder (.csv, .hdf5, .zip); repeat for more."),
+        typer.Option(help="Recording file or folder (.csv, .hdf5, .zip, .mcap); repeat for more."),
     ],
     lead: Annotated[float, typer.Option(min=0.0, help="Decision lead, s.")] = 0.15,
     params: Annotated[

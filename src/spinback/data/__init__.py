@@ -20,10 +20,13 @@ from spinback.data.readers import (
     load_trajectories,
     read_csv,
     read_deepmind_states,
+    read_mcap,
     read_mpi_ballgun_zip,
     read_mpi_hdf5,
+    read_recording,
     trajectory_csv,
 )
+from spinback.data.ros import mcap_point_topics
 from spinback.data.screen import (
     GROSS_OUTLIER_M,
     check_flight,
@@ -63,13 +66,16 @@ __all__ = [
     "gross_outliers",
     "jump_index",
     "load_trajectories",
+    "mcap_point_topics",
     "mpi_ballgun_frame",
     "mpi_launcher_frame",
     "read_csv",
     "read_deepmind_states",
     "read_frame",
+    "read_mcap",
     "read_mpi_ballgun_zip",
     "read_mpi_hdf5",
+    "read_recording",
     "split_at_bounces",
     "trajectory_csv",
 ]

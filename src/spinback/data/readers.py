@@ -11,11 +11,14 @@ Formats:
 * MPI ball-gun JSON zip (intelligent-soft-robots/pam_configuration): members
   ``<group>/<timestamp>.json`` holding ``{"ob": [[x, y, z, vx, vy, vz], ...]}`` sampled every
   10 ms with no timestamps.
+* ROS 2 MCAP files (``ros2 bag record -s mcap``): one ``geometry_msgs/msg/PointStamped`` topic
+  → one trajectory (:mod:`spinback.data.ros`; the ``[ros]`` extra).
 * DeepMind ball states (google-deepmind/competitive_robot_table_tennis): a JSON list of
   ``{"id", "pos_x", ..., "w_vel_z"}`` records, one state per shot → :class:`BallStates`.
 
 Malformed files raise :class:`~spinback.data.trajectory.DataError` naming the file and the row
-(CSV: the line number; HDF5: group and row; zip: member and row; DeepMind: record index).
+(CSV: the line number; HDF5: group and row; zip: member and row; MCAP: topic and message;
+DeepMind: record index).
 Tracker dropouts (:func:`~spinback.data.segment.dropout_mask`) are dropped, not errors.
 """
 
@@ -40,6 +43,7 @@ from spinback.data.columns import (
     sniff_delimiter,
 )
 from spinback.data.frames import deepmind_frame, mpi_ballgun_frame, mpi_launcher_frame
+from spinback.data.ros import read_mcap
 from spinback.data.segment import dropout_mask, frame_steps, jump_index
 from spinback.data.trajectory import WORLD, BallStates, DataError, FrameTransform, Trajectory
 
@@ -48,14 +52,20 @@ __all__ = [
     "FIXTURES",
     "MAX_CSV_BYTES",
     "MAX_VALUE",
+    "SUFFIXES",
     "fixture_path",
     "load_trajectories",
     "read_csv",
     "read_deepmind_states",
+    "read_mcap",
     "read_mpi_ballgun_zip",
     "read_mpi_hdf5",
+    "read_recording",
     "trajectory_csv",
 ]
+
+#: Suffixes :func:`load_trajectories` reads (a folder: every file with one of them).
+SUFFIXES = (".csv", ".hdf5", ".h5", ".zip", ".mcap")
 
 #: Copies of the real data sets shipped with spinback (licences and provenance beside them).
 FIXTURES = Path(__file__).parent / "fixtures"
@@ -629,13 +639,46 @@ def read_deepmind_states(path: str | Path, *, to_world: bool = True) -> BallStat
 # --------------------------------------------------------------------------------------------
 
 
+def read_recording(
+    path: str | Path,
+    *,
+    units: str | None = None,
+    frame: FrameTransform | None = None,
+    max_rows: int | None = None,
+    topic: str | None = None,
+) -> Trajectory:
+    """Read a file of one recording, by suffix: a CSV (:func:`read_csv`) or an MCAP topic
+    (:func:`~spinback.data.ros.read_mcap`).
+
+    Args:
+        path: the file.
+        units: the CSV's position unit; an MCAP file is in m (None or ``"m"``).
+        frame: the file's lab frame (None: world frame).
+        max_rows: read only the first this many samples (None: all).
+        topic: the MCAP topic (None: its only PointStamped topic); CSV files have none.
+
+    Raises:
+        DataError: a malformed file; ValueError: another suffix, or an option the format lacks.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".mcap":
+        if units not in (None, "m"):
+            raise ValueError(f"{path}: units={units!r} applies to CSV files; MCAP points are in m")
+        return read_mcap(path, topic=topic, frame=frame, max_rows=max_rows)
+    if topic is not None:
+        raise ValueError(f"{path}: a topic applies to .mcap files, not {suffix or 'this file'}")
+    return read_csv(path, units=units, frame=frame, max_rows=max_rows)
+
+
 def load_trajectories(
     paths: str | Path | Sequence[str | Path],
     *,
     units: str | None = None,
     frame: FrameTransform | None = None,
+    topic: str | None = None,
 ) -> list[Trajectory]:
-    """Read trajectory files of any supported kind, by suffix (.csv, .hdf5/.h5, .zip).
+    """Read trajectory files of any supported kind, by suffix (.csv, .hdf5/.h5, .zip, .mcap).
 
     A folder is read as every supported file inside it (sorted, not recursive).
 
@@ -645,6 +688,7 @@ def load_trajectories(
             metres, so it must be None or ``"m"`` for them.
         frame: the lab frame of every file (:func:`read_csv`; for .hdf5 and .zip it replaces
             the frame derived from their bounces).
+        topic: the topic of the .mcap files (None: each file's only PointStamped topic).
 
     Raises:
         DataError: a malformed file; ValueError: an unsupported suffix, or ``units`` for a
@@ -656,12 +700,10 @@ def load_trajectories(
     for raw in paths:
         path = Path(raw)
         if path.is_dir():
-            files = sorted(
-                f for f in path.iterdir() if f.suffix.lower() in {".csv", ".hdf5", ".h5", ".zip"}
-            )
+            files = sorted(f for f in path.iterdir() if f.suffix.lower() in SUFFIXES)
             if not files:
-                raise ValueError(f"{path}: no .csv, .hdf5 or .zip file inside")
-            out.extend(load_trajectories(files, units=units, frame=frame))
+                raise ValueError(f"{path}: no .csv, .hdf5, .zip or .mcap file inside")
+            out.extend(load_trajectories(files, units=units, frame=frame, topic=topic))
             continue
         suffix = path.suffix.lower()
         if not path.exists():
@@ -670,13 +712,15 @@ def load_trajectories(
             raise ValueError(f"{path}: units={units!r} applies to CSV files; this format is in m")
         if suffix == ".csv":
             out.append(read_csv(path, units=units, frame=frame))
+        elif suffix == ".mcap":
+            out.append(read_mcap(path, topic=topic, frame=frame))
         elif suffix in {".hdf5", ".h5"}:
             out.extend(read_mpi_hdf5(path, frame=frame))
         elif suffix == ".zip":
             out.extend(read_mpi_ballgun_zip(path, frame=frame))
         else:
             raise ValueError(
-                f"{path}: unsupported data file (expected .csv, .hdf5/.h5 or .zip; "
+                f"{path}: unsupported data file (expected .csv, .hdf5/.h5, .zip or .mcap; "
                 "DeepMind states are read with read_deepmind_states)"
             )
     return out
