@@ -44,6 +44,9 @@ TORCH_PACKAGE = "learning"
 #: of its render modes (the env sits below experiments; it imports matplotlib lazily).
 MATPLOTLIB_MODULES = ("spinback.experiments.figures", "spinback.env.render")
 
+#: The only module that may import plotly (the [viewer] extra; lazily, inside its functions).
+PLOTLY_MODULES = ("spinback.experiments.viewer",)
+
 #: The only module that may import Stable-Baselines3 (an optional extra that loads torch).
 SB3_MODULES = ("spinback.env.sb3",)
 
@@ -134,6 +137,8 @@ def test_torch_and_matplotlib_stay_in_their_place(name: str, path: Path) -> None
             assert name in MATPLOTLIB_MODULES, f"{name}:{line} imports matplotlib"
         if top == "stable_baselines3":
             assert name in SB3_MODULES, f"{name}:{line} imports stable_baselines3"
+        if top == "plotly":
+            assert name in PLOTLY_MODULES, f"{name}:{line} imports plotly"
 
 
 def test_the_check_sees_lazy_and_relative_imports(tmp_path: Path) -> None:

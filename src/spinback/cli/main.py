@@ -61,6 +61,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "spinback.cli.replay",
         "Replay recordings through the stroke controller, frame by frame; score its predictions.",
     ),
+    "view": (
+        "spinback.cli.view",
+        "Write an interactive HTML page of test episodes or of a recording and its prediction.",
+    ),
 }
 
 
