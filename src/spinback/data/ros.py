@@ -158,7 +158,7 @@ def read_mcap(
     chosen = _pick_topic(path, mcap_point_topics(path), topic)
     where = f"{path}:{chosen}"
     stamps: list[int] = []
-    points: list[tuple[float, float, float]] = []
+    points: list[tuple[float, ...]] = []
     frame_id: str | None = None
     try:
         with path.open("rb") as handle:

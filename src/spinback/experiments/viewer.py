@@ -245,11 +245,12 @@ def _figure(go: Any, title: str) -> Any:
         margin={"l": 40, "r": 20, "t": 70, "b": 40},
         legend={"x": 0.0, "y": 1.0, "bgcolor": "rgba(255,255,255,0.8)"},
         scene={
-            "xaxis": {"title": {"text": "x, m"}, "range": [-0.9, 0.9]},
-            "yaxis": {"title": {"text": "y, m"}, "range": [-1.9, 1.9]},
+            "xaxis": {"title": {"text": "x, m"}, "range": [-1.2, 1.2]},
+            "yaxis": {"title": {"text": "y, m"}, "range": [-2.0, 2.0]},
             "zaxis": {"title": {"text": "z, m"}, "range": [-0.1, 0.9]},
+            # Equal metres on every axis: the flights keep their true shape.
             "aspectmode": "manual",
-            "aspectratio": {"x": 1.8 / 3.8 * 2, "y": 2.0, "z": 1.0 / 3.8 * 2},
+            "aspectratio": {"x": 2.4 / 2.0, "y": 4.0 / 2.0, "z": 1.0 / 2.0},
             "camera": {"eye": {"x": -1.6, "y": -1.2, "z": 0.7}},
         },
     )
@@ -323,9 +324,9 @@ def episodes_figure(
                 {
                     "buttons": buttons,
                     "direction": "down",
-                    "x": 1.0,
-                    "xanchor": "right",
-                    "y": 1.06,
+                    "x": 0.5,
+                    "xanchor": "center",
+                    "y": 1.05,
                     "yanchor": "bottom",
                     "showactive": True,
                 }
