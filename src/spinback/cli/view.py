@@ -207,7 +207,7 @@ def main(
         int | None, typer.Option(min=0, help="Seed of the test balls (default 0, or the study's).")
     ] = None,
     index: Annotated[
-        list[int] | None, typer.Option(help="Show these episodes (0-based); repeatable.")
+        list[int] | None, typer.Option(help="Show these episodes (0-based), e.g. --index 3 17.")
     ] = None,
     worst: Annotated[
         int | None, typer.Option(min=1, help="Show the episodes of lowest reward, worst first.")
@@ -241,6 +241,9 @@ def main(
 ) -> None:
     """Write an interactive HTML page of test episodes or of a recording and its prediction."""
     check_output(out, "--out", [params, trajectory])
+    from spinback.experiments.viewer import check_plotly
+
+    check_plotly()  # before minutes of simulation, not after
     if trajectory is not None:
         episode_options = {
             "--run": run,

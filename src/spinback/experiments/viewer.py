@@ -33,6 +33,7 @@ if TYPE_CHECKING:  # only for annotations: nothing of plotly loads at import
 
 __all__ = [
     "COLOURS",
+    "check_plotly",
     "episodes_figure",
     "recording_figure",
     "write_html",
@@ -76,6 +77,11 @@ class _Layer:
     dash: str = "solid"
     hover: Sequence[str] | None = None
     fill: bool = False  # a closed outline filled in the table's colour
+
+
+def check_plotly() -> None:
+    """Raise a ValueError naming the ``[viewer]`` extra when plotly is not installed."""
+    _plotly()
 
 
 def _plotly() -> Any:
