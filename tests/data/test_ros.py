@@ -101,3 +101,27 @@ def test_load_trajectories_reads_mcap_files_and_folders(tmp_path) -> None:
     np.testing.assert_allclose(trajs[1].positions, P + 0.1)
     with pytest.raises(ValueError, match="units='mm' applies to CSV"):
         load_trajectories(tmp_path / "a.mcap", units="mm")
+
+
+def test_damaged_files_give_data_errors_only(tmp_path) -> None:
+    """Every truncation and many corrupted bytes of a good file: a result or a DataError, never
+    another exception (the parser's own errors are the file's)."""
+    good = write_points(tmp_path / "good.mcap", T, P, chatter=True).read_bytes()
+    rng = np.random.default_rng(0)
+    damaged = [good[:n] for n in range(0, len(good), 23)]
+    for _ in range(150):
+        b = bytearray(good)
+        for k in rng.integers(0, len(b), size=3):
+            b[int(k)] = int(rng.integers(0, 256))
+        damaged.append(bytes(b))
+    bad = tmp_path / "bad.mcap"
+    refused = 0
+    for data in damaged:
+        bad.write_bytes(data)
+        try:
+            tr = read_mcap(bad)
+        except DataError:
+            refused += 1
+            continue
+        assert len(tr) <= len(T)
+    assert refused > len(damaged) // 4

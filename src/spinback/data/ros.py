@@ -68,8 +68,8 @@ def mcap_point_topics(path: str | Path) -> dict[str, str]:
         DataError: not an MCAP file, or one without a summary and unreadable to its end.
     """
     path = Path(path)
-    try:
-        with path.open("rb") as handle:
+    with path.open("rb") as handle:  # a missing or unreadable file is an OSError, as elsewhere
+        try:
             reader = _reader(handle)
             summary = reader.get_summary()
             if summary is not None:
@@ -82,10 +82,11 @@ def mcap_point_topics(path: str | Path) -> dict[str, str]:
             for schema, channel, _message in reader.iter_messages(log_time_order=False):
                 topics.setdefault(channel.topic, schema.name if schema is not None else "")
             return topics
-    except (DataError, OSError, MemoryError):
-        raise
-    except Exception as exc:  # the parser raises many kinds on corrupt bytes: all are the file's
-        raise _corrupt(path, exc) from exc
+        except (DataError, MemoryError):
+            raise
+        except Exception as exc:  # the parser raises many kinds on corrupt bytes (a seek past
+            # the start of a short file is an OSError): all of them are the file's
+            raise _corrupt(path, exc) from exc
 
 
 def _pick_topic(path: Path, topics: dict[str, str], topic: str | None) -> str:
@@ -160,9 +161,17 @@ def read_mcap(
     stamps: list[int] = []
     points: list[tuple[float, ...]] = []
     frame_id: str | None = None
-    try:
-        with path.open("rb") as handle:
+    with path.open("rb") as handle:
+        try:
             reader = _reader(handle, decoders=True)
+            summary = reader.get_summary()
+            for chunk in summary.chunk_indexes if summary is not None else ():
+                # A corrupt size field must not make the decompressor allocate gigabytes.
+                if chunk.uncompressed_size > MAX_RECORD_BYTES:
+                    raise DataError(
+                        f"{path}: a chunk unpacks to {chunk.uncompressed_size} bytes, more than "
+                        f"{MAX_RECORD_BYTES}: a corrupt file?"
+                    )
             messages = reader.iter_decoded_messages(topics=[chosen])
             for k, (_schema, _channel, _message, msg) in enumerate(messages):
                 if max_rows is not None and k >= max_rows:
@@ -187,10 +196,12 @@ def read_mcap(
                         f"{at}: header.frame_id {fid!r} differs from the first message's "
                         f"{frame_id!r}; one trajectory is in one frame"
                     )
-    except (DataError, OSError, MemoryError):
-        raise
-    except Exception as exc:  # the parser raises many kinds on corrupt bytes: all are the file's
-        raise DataError(f"{where}: a message cannot be read ({type(exc).__name__}: {exc})") from exc
+        except (DataError, MemoryError):
+            raise
+        except Exception as exc:  # the parser raises many kinds on corrupt bytes
+            raise DataError(
+                f"{where}: a message cannot be read ({type(exc).__name__}: {exc})"
+            ) from exc
     if not stamps:
         raise DataError(f"{where}: the topic holds no message")
     ns = np.asarray(stamps, dtype=np.int64)
