@@ -19,6 +19,18 @@ from spinback.cli._common import (
 from spinback.experiments.reproduce import StudyConfig, groups_from_names, run_study
 
 
+def _seed_list(seed: int, seeds: list[int] | None, n_seeds: int | None) -> tuple[int, ...]:
+    """The study's seeds from the three options: ``--seeds`` as listed, ``--n-seeds N`` as
+    ``seed … seed + N − 1``, neither as ``()`` (one seed, ``--seed``)."""
+    if seeds and n_seeds is not None:
+        raise ValueError("give either --seeds (the seeds) or --n-seeds (how many), not both")
+    if seeds and seed != 0:
+        raise ValueError("give either --seed (one seed) or --seeds (several), not both")
+    if n_seeds is not None:
+        return tuple(range(seed, seed + n_seeds))
+    return tuple(seeds or ())
+
+
 def main(
     out: Annotated[Path, typer.Option(help="Run folder (resumable).")] = Path("runs/paper"),
     episodes: Annotated[
@@ -34,7 +46,32 @@ def main(
         list[str] | None,
         typer.Option("--groups", help="Groups W-nx-ny-nz (one flag, several values)."),
     ] = None,
-    seed: Annotated[int, typer.Option(min=0, help="Run seed.")] = 0,
+    seed: Annotated[int, typer.Option(min=0, help="Run seed (one seed).")] = 0,
+    seeds: Annotated[
+        list[int] | None,
+        typer.Option(
+            "--seeds",
+            min=0,
+            help="Several run seeds, listed (--seeds 0 1 2): each trains and tests every group "
+            "in its own seed-K folder; the report gives mean ± 95 % CI over them.",
+        ),
+    ] = None,
+    n_seeds: Annotated[
+        int | None,
+        typer.Option(
+            "--n-seeds",
+            min=1,
+            help="N seeds counted from --seed (--n-seeds 3: seeds 0, 1, 2); not with --seeds.",
+        ),
+    ] = None,
+    paper_setup: Annotated[
+        bool,
+        typer.Option(
+            "--paper-setup/--no-paper-setup",
+            help="Add the paper's set-up: every policy through the parabolic plan, and a DRL "
+            "policy trained in it (twice the training time).",
+        ),
+    ] = True,
     params: Annotated[
         Path | None, typer.Option(help="BallParams JSON (from spinback calibrate).")
     ] = None,
@@ -67,6 +104,8 @@ def main(
             episodes=episodes,
             test_episodes=test_episodes,
             seed=seed,
+            seeds=_seed_list(seed, seeds, n_seeds),
+            paper_setup=paper_setup,
             train_overrides=overrides,
             stream_lead=lead if streaming else None,
             lead_curve=StudyConfig.lead_curve if streaming else (),
@@ -75,8 +114,11 @@ def main(
         raise typer.BadParameter(str(exc)) from exc
     ball = load_params(params)
     command = command_line("reproduce")
+    parts = len(config.groups) * len(config.run_seeds)
     with progress_bar() as bar:
-        overall = bar.add_task("groups", total=len(config.groups))
+        overall = bar.add_task(
+            "groups" if parts == len(config.groups) else "seeds × groups", total=parts
+        )
         tasks: dict[str, int] = {}
 
         def progress(event: str, group: str, done: int, total: int) -> None:
@@ -93,14 +135,21 @@ def main(
             elif event == "skip":
                 bar.update(task, description=f"{group} done earlier", completed=total, total=total)
             elif event == "done":
-                if "earlier" not in bar.tasks[task].description:
-                    bar.update(task, description=f"{group} done")
-                bar.update(task, completed=bar.tasks[task].total)
+                for label in (group, f"{group} paper set-up"):
+                    if label not in tasks:
+                        continue
+                    if "earlier" not in bar.tasks[tasks[label]].description:
+                        bar.update(tasks[label], description=f"{label} done")
+                    bar.update(tasks[label], completed=bar.tasks[tasks[label]].total)
                 bar.advance(overall)
 
         try:
             results = run_study(out, config, params=ball, command=command, progress=progress)
         except ValueError as exc:
             raise typer.BadParameter(str(exc)) from exc
-    console.print(results_table(results, title="spinback reproduce: summary"))
+    first = [r for r in results if r["seed"] == config.seed]
+    title = "spinback reproduce: summary" + (
+        f" (seed {config.seed}; all seeds in the report)" if len(config.run_seeds) > 1 else ""
+    )
+    console.print(results_table(first, title=title))
     console.print(f"report: {out / 'report.md'}   results: {out / 'results.json'}")

@@ -11,6 +11,8 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from spinback.experiments.stats import MISS_DISTANCE_M
+
 __all__ = [
     "PAPER_ETA",
     "PAPER_NOISY",
@@ -184,6 +186,236 @@ def _streaming_lines(
     return lines
 
 
+#: What a planner makes of the spin a policy gives it (docs/physics.md §1-§2).
+_PLANNER_MEANING = {
+    "parabolic": (
+        "the paper's racket-motion module: a drag-free parabola through the hit point, the net "
+        "point and the target (Eqs. 12-13 as corrected), with no spin in the flight; the racket "
+        "is asked to leave zero outgoing spin and the spin it does leave is not in the plan. A "
+        "policy's spin enters only through the racket rebound, so a learned spin is a "
+        '"relative spin" that also absorbs the drag and Magnus force the plan leaves out, not '
+        "a spin estimate"
+    ),
+    "aerodynamic": (
+        "drag and Magnus, the plan flown with the spin the racket leaves (solved together "
+        "with the racket by Newton); the racket is asked to leave zero outgoing spin. A "
+        "policy's spin is a spin estimate: right, it carries the ball to the target"
+    ),
+}
+
+
+def _balls(n: int) -> str:
+    return f"{n} ball" if n == 1 else f"{n} balls"
+
+
+def _p(p: float) -> str:
+    return "p < 0.0001" if p < 1e-4 else f"p = {p:.2g}"
+
+
+def _comparison(test: Mapping[str, Any]) -> str:
+    """One sentence, from the numbers, on what the paired tests say of a pair of policies."""
+    a, b = test["a"], test["b"]
+    s, land = test["success"], test["landing"]
+    counts = f"{_balls(s['a_only'])} returned only by {a}, {s['b_only']} only by {b}"
+    if s["differ"]:
+        more, fewer = (a, b) if s["a_only"] > s["b_only"] else (b, a)
+        success = f"{more} returns more balls than {fewer} (exact McNemar {_p(s['p'])}; {counts})"
+    else:
+        success = f"{a} and {b} do not differ in returns (exact McNemar {_p(s['p'])}; {counts})"
+    median = land["median_difference_both_returned_m"]
+    diff = (
+        ""
+        if median is None
+        else f"; median difference {a} − {b} {1e3 * median:.1f} mm over the "
+        f"{_balls(land['both_returned'])} both returned"
+    )
+    if land["differ"]:
+        closer, farther = (
+            (a, b) if land["rank_sum_a_farther"] < land["rank_sum_b_farther"] else (b, a)
+        )
+        landing = (
+            f"{closer} lands closer to the target than {farther} "
+            f"(Wilcoxon signed-rank {_p(land['p'])}{diff})"
+        )
+    else:
+        landing = (
+            f"they do not differ in landing distance (Wilcoxon signed-rank {_p(land['p'])}{diff})"
+        )
+    return f"{success}; {landing}."
+
+
+def _paired_lines(tests: Sequence[Mapping[str, Any]], setup: str) -> list[str]:
+    """The paired tests of one set-up: how they were made, then one line per group and pair."""
+    rows = [t for t in tests if t["setup"] == setup]
+    if not rows:
+        return []
+    seeds = rows[0]["seeds"]
+    pooled = (
+        f"the balls of the {len(seeds)} seeds ({', '.join(map(str, seeds))}) pooled, each "
+        "seed's policies on that seed's balls"
+        if len(seeds) > 1
+        else f"seed {seeds[0]}"
+    )
+    lines = [
+        "",
+        f"Paired on the same test balls ({rows[0]['balls']} per group; {pooled}), two-sided, "
+        f"a difference called one at p < {rows[0]['alpha']:g} (each of the {2 * len(rows)} "
+        "tests alone, uncorrected for their number). Returns: exact McNemar (a binomial test "
+        "on the balls only one policy returned); landing distance from the target: Wilcoxon "
+        f"signed-rank, a failed return counted at {MISS_DISTANCE_M:g} m.",
+        "",
+    ]
+    lines += [f"- {t['group']}: {_comparison(t)}" for t in rows]
+    return lines
+
+
+def _ci_cell(mean: float | None, half: float | None, scale: float, digits: int, unit: str) -> str:
+    if mean is None:
+        return "—"
+    text = f"{scale * mean:.{digits}f}"
+    return f"{text} ± {scale * half:.{digits}f}{unit}" if half is not None else f"{text}{unit}"
+
+
+def _eta_ci(r: Mapping[str, Any]) -> str:
+    return _ci_cell(r["eta_mean"], r["eta_ci95"], 100, 1, " %")
+
+
+def _median_ci(r: Mapping[str, Any]) -> str:
+    return _ci_cell(
+        r["landing_error_median_all_mean_m"], r["landing_error_median_all_ci95_m"], 1e3, 1, ""
+    )
+
+
+def _within_ci(r: Mapping[str, Any]) -> str:
+    return _ci_cell(r["landing_within_0.2_m_mean"], r["landing_within_0.2_m_ci95"], 100, 1, " %")
+
+
+def _seed_lines(summary: Sequence[Mapping[str, Any]], run: Mapping[str, Any]) -> list[str]:
+    """Mean ± 95 % interval over the seeds, per set-up, group and policy."""
+    if not summary:
+        return []
+    seeds = summary[0]["seeds"]
+    lines = ["", "## Over the seeds: mean ± 95 % confidence interval", ""]
+    if len(seeds) == 1:
+        return [
+            *lines,
+            f"One seed ({seeds[0]}): no interval over training seeds "
+            "(`spinback reproduce --seeds 0 1 2` gives one).",
+        ]
+    lines += [
+        f"Seeds {', '.join(map(str, seeds))}: each trains its own DRL policies and draws its "
+        f"own {run.get('test_episodes', '?')} test balls per group. Mean over the "
+        f"{len(seeds)} seeds ± the half-width of the 95 % Student-t interval "
+        f"(t with {len(seeds) - 1} degree{'s' if len(seeds) > 2 else ''} of freedom × "
+        f"s / √{len(seeds)}). The median landing "
+        "error is over all balls, a failed return a miss; '—' where a seed has none (over "
+        "half its returns failed).",
+        "",
+        "| set-up | group | policy | η | median landing error, mm | within 0.2 m |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in summary:
+        lines.append(
+            f"| {r['setup']} | {r['group']} | {r['policy']} | {_eta_ci(r)} | "
+            f"{_median_ci(r)} | {_within_ci(r)} |"
+        )
+    return lines
+
+
+def _policy_list(names: Sequence[str]) -> str:
+    names = list(names)
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
+def _setup_paragraph(setups: Mapping[str, Any]) -> str:
+    """What differs between the two set-ups, read off their planners and solvers."""
+    parts = []
+    for setup, title in (("spinback", "spinback's set-up"), ("paper", "the paper's set-up")):
+        info = setups.get(setup)
+        if not info:
+            continue
+        by_planner: dict[str, list[str]] = {}
+        for policy, planner in info["planners"].items():
+            by_planner.setdefault(planner, []).append(policy)
+        plans = " and ".join(
+            f"{_policy_list(ps)} plan with the {planner} planner"
+            for planner, ps in by_planner.items()
+        )
+        solvers = sorted(set(info["solvers"].values()))
+        parts.append(
+            f"In {title}, {plans}; its DRL policy is trained with planner = "
+            f'"{info["drl_train_planner"]}", and every racket is solved by the '
+            f"{_policy_list(solvers)} inverse solver."
+        )
+    planners = sorted({p for info in setups.values() for p in info["planners"].values()})
+    parts += [f"The {p} planner: {_PLANNER_MEANING[p]}." for p in planners if p in _PLANNER_MEANING]
+    parts.append(
+        "The paper's set-up is the like-for-like row for the paper's own η (its DRL policy "
+        "deployed through that module); spinback's shows the same balls planned with the "
+        "flight model the world actually flies."
+    )
+    return " ".join(parts)
+
+
+def _paper_setup_lines(
+    summary: Sequence[Mapping[str, Any]],
+    tests: Sequence[Mapping[str, Any]],
+    run: Mapping[str, Any],
+) -> list[str]:
+    """The two set-ups side by side: η and landing precision (mean over the seeds)."""
+    if not any(r["setup"] == "paper" for r in summary):
+        return []
+    seeds = summary[0]["seeds"]
+    table: dict[str, dict[str, dict[str, Mapping[str, Any]]]] = {}
+    for r in summary:
+        table.setdefault(r["group"], {}).setdefault(r["setup"], {})[r["policy"]] = r
+    policies = _policies(summary)
+    over = (
+        f"mean ± 95 % interval over seeds {', '.join(map(str, seeds))}"
+        if len(seeds) > 1
+        else (f"seed {seeds[0]}")
+    )
+    lines = [
+        "",
+        "## The paper's set-up, side by side",
+        "",
+        _setup_paragraph(run.get("setups") or {}),
+        "",
+        f"η ({over}); the paper's DRL η beside the row of its set-up:",
+        "",
+        "| group | set-up | paper (DRL) | " + " | ".join(policies) + " |",
+        "|---|---|---|" + "---|" * len(policies),
+    ]
+    for g, by_setup in table.items():
+        for setup in ("paper", "spinback"):
+            if setup not in by_setup:
+                continue
+            by = by_setup[setup]
+            paper = _fmt(PAPER_ETA.get(g), 100, 1) + " %" if setup == "paper" else "—"
+            cells = [_eta_ci(by[p]) if p in by else "—" for p in policies]
+            lines.append(f"| {g} | {setup} | {paper} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        f"Median landing error over all balls, mm / within 0.2 m ({over}):",
+        "",
+        "| group | set-up | " + " | ".join(policies) + " |",
+        "|---|---|" + "---|" * len(policies),
+    ]
+    for g, by_setup in table.items():
+        for setup in ("paper", "spinback"):
+            if setup not in by_setup:
+                continue
+            by = by_setup[setup]
+            cells = [
+                f"{_median_ci(by[p])} / {_within_ci(by[p])}" if p in by else "—" for p in policies
+            ]
+            lines.append(f"| {g} | {setup} | " + " | ".join(cells) + " |")
+    paired = _paired_lines(tests, "paper")
+    if paired:
+        lines += ["", "### Paired tests, the paper's set-up", *paired]
+    return lines
+
+
 def markdown_report(
     results: Sequence[Mapping[str, Any]],
     *,
@@ -191,6 +423,9 @@ def markdown_report(
     run: Mapping[str, Any],
     streaming: Sequence[Mapping[str, Any]] = (),
     lead_curve: Sequence[Mapping[str, Any]] = (),
+    paper_setup: Sequence[Mapping[str, Any]] = (),
+    seed_summary: Sequence[Mapping[str, Any]] = (),
+    paired_tests: Sequence[Mapping[str, Any]] = (),
 ) -> str:
     """The report as markdown: one table per metric (paper beside ours), figures, how it ran.
 
@@ -202,6 +437,11 @@ def markdown_report(
             group → seconds, ``streaming_time_s``).
         streaming: the streaming section's results objects (none: no section).
         lead_curve: ``stream-fit``'s results objects at each lead of the curve.
+        paper_setup: the results objects of the paper's set-up (of the tables' seed).
+        seed_summary: the mean ± 95 % interval rows over the seeds
+            (:func:`spinback.experiments.reproduce.seed_summary`), both set-ups.
+        paired_tests: the paired tests (:func:`spinback.experiments.stats.compare` with
+            ``setup``, ``group`` and ``seeds``).
 
     Returns:
         The markdown text.
@@ -215,6 +455,16 @@ def markdown_report(
         "η is the fraction of returns that clear the net and land first inside the opponent's "
         "half; error statistics are over those returns (actual minus desired). "
         "The paper's numbers are its DRL policy's.",
+    ]
+    seeds = run.get("seeds") or []
+    if len(seeds) > 1:
+        lines += [
+            "",
+            f"The study ran {len(seeds)} seeds ({', '.join(map(str, seeds))}); the tables up to "
+            f"the streaming section are seed {results[0]['seed'] if results else '?'}'s, "
+            "the mean ± 95 % interval over all seeds follows them.",
+        ]
+    lines += [
         "",
         "## η, landing within the table",
         "",
@@ -224,6 +474,9 @@ def markdown_report(
     for g, by in groups.items():
         cells = [_fmt(by[p]["eta"], 100, 1) + " %" if p in by else "—" for p in policies]
         lines.append(f"| {g} | {_fmt(PAPER_ETA.get(g), 100, 1)} % | " + " | ".join(cells) + " |")
+    spinback_tests = _paired_lines(paired_tests, "spinback")
+    if spinback_tests:
+        lines += ["", "## Paired tests, spinback's set-up", *spinback_tests]
     lines += [
         "",
         "## Landing-error and net-height-error spread (std, mm)",
@@ -276,6 +529,8 @@ def markdown_report(
     for g, by in groups.items():
         cells = [_precision_cell(by[p]) if p in by else "—" for p in policies]
         lines.append(f"| {g} | " + " | ".join(cells) + f" | {_limit(WINDOW_LIMIT_MEDIAN_M, g)} |")
+    lines += _seed_lines(seed_summary, run)
+    lines += _paper_setup_lines(seed_summary, paired_tests, run)
     lines += _streaming_lines(streaming, lead_curve)
     lines += ["", "## Figures", ""]
     lines += [f"![{Path(f).stem}]({f})" for f in figures]
@@ -286,8 +541,12 @@ def markdown_report(
     lines.append(
         f"- wall time: {wall:.0f} s" if isinstance(wall, int | float) else "- wall time: ?"
     )
+    if len(seeds) > 1:
+        lines.append(f"- seeds: {', '.join(map(str, seeds))} (training times summed over them)")
     for g, t in (run.get("training_time_s") or {}).items():
         lines.append(f"- training time {g}: {t:.0f} s")
+    for g, t in (run.get("paper_setup_training_time_s") or {}).items():
+        lines.append(f"- training time {g}, the paper's set-up: {t:.0f} s")
     if isinstance(run.get("streaming_time_s"), int | float) and streaming:
         lines.append(f"- streaming section and lead curve: {run['streaming_time_s']:.0f} s")
     lines.append(f"- machine: {run.get('machine', '?')}")

@@ -1,31 +1,41 @@
-"""The paper's §IV simulation study, regenerated: train per group, evaluate every policy, report.
+"""The paper's §IV simulation study, regenerated: train per seed and group, evaluate, report.
 
-For each group: train the DRL policy (as ``spinback train``), then stroke the same seeded test
-balls with ``drl``, ``traditional`` (constant spin, the paper's baseline), ``fit`` and ``oracle``.
-The run folder holds, per group, the training run and its evaluation; at the top,
-``results.json`` (the results objects of docs/architecture.md, one per group × policy, and how
-the run was made), ``report.md`` and ``figures/*.png``.
+For each seed and group: train the DRL policy (as ``spinback train``), then stroke the same
+seeded test balls with ``drl``, ``traditional`` (constant spin, the paper's baseline), ``fit``
+and ``oracle``: spinback's set-up, where every policy but ``traditional`` plans with the
+aerodynamic model. With ``paper_setup``, the same balls again in the paper's set-up: every
+policy deploys through the paper's racket-motion module (the parabolic plan), and a second DRL
+policy is trained in it (:func:`paper_setup_train_config`).
 
-Re-running on the same folder skips the groups already evaluated and resumes an interrupted
-training from its last checkpoint. The study's settings are stored in ``study.json``; re-running
-with other settings on the same folder is refused rather than mixing two studies.
+The run folder holds one folder per seed (``seed-<k>/``), each with, per group, the training
+runs and their evaluations (``groups/<group>/``, the paper's set-up under
+``groups/<group>/paper/``); the streaming section and the lead curve are the first seed's. At
+the top: ``results.json`` (the results objects of docs/results.md, the mean ± 95 % interval
+over the seeds, the paired tests, how the run was made), ``report.md`` and ``figures/*.png``.
+
+Re-running on the same folder skips the seeds and groups already evaluated and resumes an
+interrupted training from its last checkpoint. The study's settings are stored in
+``study.json``; re-running with other settings on the same folder is refused rather than mixing
+two studies.
 """
 
 from __future__ import annotations
 
 import csv
+import inspect
 import json
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from spinback._util.checks import check_integers
 from spinback._util.io import atomic_write_text, check_output_folder, remove_stale_temporaries
 from spinback._util.lock import folder_lock
+from spinback.control.planner import plan_stroke
 from spinback.env.groups import PAPER_GROUPS, parse_group
 from spinback.experiments.evaluate import evaluate_policy, make_policy
 from spinback.experiments.metrics import EpisodeErrors
@@ -35,18 +45,58 @@ from spinback.experiments.run_info import (
     machine_description,
     software_versions,
 )
+from spinback.experiments.stats import compare, mean_ci
 from spinback.physics import BallParams
 
-__all__ = ["POLICIES", "StudyConfig", "run_study"]
+if TYPE_CHECKING:
+    from spinback.learning.config import TrainConfig
+
+__all__ = [
+    "COMPARISONS",
+    "PAPER_SETUP_PLANNER",
+    "POLICIES",
+    "SETUPS",
+    "StudyConfig",
+    "paper_setup_train_config",
+    "run_study",
+    "seed_summary",
+]
 
 #: Policies evaluated per group, in report order.
 POLICIES = ("drl", "traditional", "fit", "oracle")
 #: Policies of the streaming section (every frame until the decision), in report order.
 STREAM_POLICIES = ("stream-fit", "oracle")
+#: The two set-ups: spinback's (each policy's own planner) and the paper's.
+SETUPS = ("spinback", "paper")
+#: The planner every policy deploys with in the paper's set-up (its racket-motion module).
+PAPER_SETUP_PLANNER = "parabolic"
+#: The pairs of policies the paired tests compare, per set-up and group.
+COMPARISONS = (("drl", "fit"), ("drl", "traditional"))
 
-#: progress(event, group, done, total): event is "train" (episodes done of total), "evaluate"
-#: (policies done of total), "done" (the group is finished) or "skip" (it was done earlier).
+#: progress(event, label, done, total): event is "train" (episodes done of total), "evaluate"
+#: (policies done of total), "done" (the label's part is finished), "skip" (it was done
+#: earlier) or "stream"; label names the group (with the seed when there are several, and
+#: "paper set-up" for that part).
 Progress = Callable[[str, str, int, int], None]
+
+
+def paper_setup_train_config(base: TrainConfig) -> TrainConfig:
+    """The training configuration of the paper's set-up, made from spinback's.
+
+    The one place that says what the paper's set-up changes in training: the deploy
+    function's planner is the paper's drag-free parabola (so the actor's "relative spin" is
+    whatever spin makes that plan land, as in the paper). Everything else (seed, episodes,
+    the network, the solver) is ``base``'s.
+
+    Args:
+        base: spinback's training configuration of one group and seed.
+
+    Returns:
+        The same configuration with ``planner="parabolic"``.
+    """
+    from spinback.learning.config import TrainConfig  # torch is imported only here
+
+    return TrainConfig.from_dict({**base.to_dict(), "planner": PAPER_SETUP_PLANNER})
 
 
 @dataclass(frozen=True)
@@ -57,7 +107,12 @@ class StudyConfig:
         groups: group names ``W-nx-ny-nz`` (the paper's six by default).
         episodes: training episodes per group (the paper: 50,000).
         test_episodes: test balls per group and policy (the paper: 1,000).
-        seed: the run seed (training and test balls derive from it).
+        seed: the run seed (training and test balls derive from it) when ``seeds`` is empty.
+        seeds: the seeds of a study over several training seeds: each seed is a study of its
+            own (training and test balls), then aggregated. Empty: ``(seed,)``; otherwise
+            ``seed`` is ``seeds[0]``.
+        paper_setup: also evaluate every policy in the paper's set-up (the parabolic plan)
+            and train its DRL policy (:func:`paper_setup_train_config`).
         train_overrides: fields of :class:`spinback.learning.config.TrainConfig` to change
             from its defaults (e.g. a smaller encoder pre-training), the same for every group;
             ``group``, ``episodes`` and ``seed`` come from the study.
@@ -79,6 +134,8 @@ class StudyConfig:
     lead_curve: tuple[float, ...] = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4)
     lead_curve_group: str = "100-2-2-5"
     lead_curve_episodes: int | None = None
+    seeds: tuple[int, ...] = ()
+    paper_setup: bool = True
 
     def __post_init__(self) -> None:
         if not self.groups:
@@ -86,6 +143,23 @@ class StudyConfig:
         object.__setattr__(self, "groups", tuple(parse_group(g).name for g in self.groups))
         check_integers(self, ("episodes", "test_episodes"))
         check_integers(self, ("seed",), minimum=0)
+        seeds = tuple(self.seeds)
+        for s in seeds:
+            if isinstance(s, bool) or not isinstance(s, int) or s < 0:
+                raise ValueError(f"StudyConfig.seeds must be non-negative integers, got {s!r}")
+        if len(set(seeds)) != len(seeds):
+            raise ValueError(f"StudyConfig.seeds must differ from each other, got {seeds}")
+        if seeds and self.seed not in (0, seeds[0]):
+            raise ValueError(
+                f"StudyConfig: seed {self.seed} and seeds {seeds} disagree (seed is seeds[0])"
+            )
+        object.__setattr__(self, "seeds", seeds)
+        if seeds:
+            object.__setattr__(self, "seed", seeds[0])
+        if not isinstance(self.paper_setup, bool):
+            raise ValueError(
+                f"StudyConfig.paper_setup must be true or false, got {self.paper_setup!r}"
+            )
         fixed = sorted({"group", "episodes", "seed"} & set(self.train_overrides))
         if fixed:
             raise ValueError(
@@ -103,8 +177,14 @@ class StudyConfig:
             object.__setattr__(self, "lead_curve_episodes", min(300, self.test_episodes))
         check_integers(self, ("lead_curve_episodes",))
 
-    def train_config(self, group: str):
-        """The training configuration of one group.
+    @property
+    def run_seeds(self) -> tuple[int, ...]:
+        """The study's seeds, in order: ``seeds``, or ``(seed,)``."""
+        return self.seeds or (self.seed,)
+
+    def train_config(self, group: str, seed: int | None = None) -> TrainConfig:
+        """The training configuration of one group (spinback's set-up) for ``seed`` (None: the
+        first seed).
 
         A study shorter than the paper's 50,000 episodes is a quick look: the encoder
         pre-training and the agent's warm-up shrink in proportion (fraction
@@ -127,7 +207,7 @@ class StudyConfig:
                 **self.train_overrides,
                 "group": group,
                 "episodes": self.episodes,
-                "seed": self.seed,
+                "seed": self.seed if seed is None else seed,
             }
         )
 
@@ -146,57 +226,146 @@ def _training_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
     return episodes, reward
 
 
-def _study_group(
-    out: Path,
+@dataclass(frozen=True)
+class _Part:
+    """One seed × group × set-up, evaluated: the results objects (in :data:`POLICIES` order),
+    the per-episode errors by policy, the training wall time (s) and each policy's planner."""
+
+    results: list[dict[str, Any]]
+    errors: dict[str, EpisodeErrors]
+    training_time: float
+    planners: dict[str, str]
+
+
+def _label(group: str, seed: int, config: StudyConfig, setup: str = "spinback") -> str:
+    """The progress label of one part: the group, with the seed when there are several."""
+    label = group if len(config.run_seeds) == 1 else f"seed {seed} {group}"
+    return label if setup == "spinback" else f"{label} paper set-up"
+
+
+def _study_part(
+    part_dir: Path,
     group: str,
+    seed: int,
+    train_config: TrainConfig,
     config: StudyConfig,
     params: BallParams,
     progress: Progress | None,
-) -> tuple[list[dict[str, Any]], dict[str, EpisodeErrors], float]:
-    """Train and evaluate one group (or load it when it is done). Returns results, errors and
-    the training wall time (s)."""
+    label: str,
+    *,
+    planner: str | None = None,
+    reuse: Mapping[str, tuple[dict[str, Any], EpisodeErrors]] | None = None,
+) -> _Part:
+    """Train and evaluate one group of one seed in one set-up (or load it when it is done).
+
+    Args:
+        part_dir: the part's folder (the training run goes to ``train/``).
+        group: the group.
+        seed: the seed of the test balls.
+        train_config: the DRL policy's training configuration.
+        config: the study's settings.
+        params: the simulated world.
+        progress: progress callback.
+        label: the progress label.
+        planner: the planner of every non-DRL policy (None: each policy's own); the DRL
+            policy plans with its training configuration's.
+        reuse: results and errors of policies whose evaluation is the same as in another
+            set-up (not evaluated again).
+    """
     from spinback.learning.train import train  # torch is imported only here
 
-    group_dir = out / "groups" / group
-    done = group_dir / "evaluation.json"
+    done = part_dir / "evaluation.json"
     if done.exists():
         stored = json.loads(done.read_text())
         if progress:
-            progress("skip", group, 1, 1)
-        errors = {p: EpisodeErrors.load(group_dir / f"errors_{p}.npz") for p in POLICIES}
-        return stored["results"], errors, float(stored["training_time_s"])
-    run_dir = group_dir / "train"
+            progress("skip", label, 1, 1)
+        errors = {p: EpisodeErrors.load(part_dir / f"errors_{p}.npz") for p in POLICIES}
+        return _Part(
+            stored["results"], errors, float(stored["training_time_s"]), stored["planners"]
+        )
+    run_dir = part_dir / "train"
     t0 = time.perf_counter()
-    train_config = config.train_config(group)
 
     def on_train(phase: str, done_steps: int, total: int, _info: dict[str, float]) -> None:
         if progress and phase == "agent":
-            progress("train", group, done_steps, total)
+            progress("train", label, done_steps, total)
 
     train(train_config, run_dir, params=params, progress=on_train)
     training_time = time.perf_counter() - t0
-    results, errors = [], {}
+    results, errors, planners = [], {}, {}
     for i, name in enumerate(POLICIES):
         if progress:
-            progress("evaluate", group, i, len(POLICIES))
-        policy = make_policy(name, group, params, checkpoint=run_dir if name == "drl" else None)
-        evaluation = evaluate_policy(
-            policy, group, episodes=config.test_episodes, seed=config.seed, params=params
+            progress("evaluate", label, i, len(POLICIES))
+        is_drl = name == "drl"
+        policy = make_policy(
+            name,
+            group,
+            params,
+            planner=None if is_drl else planner,  # type: ignore[arg-type]
+            checkpoint=run_dir if is_drl else None,
         )
-        results.append(evaluation.results)
-        errors[name] = evaluation.errors
-        evaluation.errors.save(group_dir / f"errors_{name}.npz")
-    payload = {"results": results, "training_time_s": training_time}
+        planners[name] = str(policy.planner)  # type: ignore[attr-defined]
+        if reuse and name in reuse:
+            result, error = reuse[name]
+        else:
+            evaluation = evaluate_policy(
+                policy, group, episodes=config.test_episodes, seed=seed, params=params
+            )
+            result, error = evaluation.results, evaluation.errors
+        results.append(result)
+        errors[name] = error
+        error.save(part_dir / f"errors_{name}.npz")
+    payload = {"results": results, "training_time_s": training_time, "planners": planners}
     atomic_write_text(done, json.dumps(payload, indent=2) + "\n")
-    return results, errors, training_time
+    return _Part(results, errors, training_time, planners)
+
+
+def _study_group(
+    seed_dir: Path,
+    group: str,
+    seed: int,
+    config: StudyConfig,
+    params: BallParams,
+    progress: Progress | None,
+) -> dict[str, _Part]:
+    """Both set-ups of one group and seed: set-up name → its part."""
+    group_dir = seed_dir / "groups" / group
+    base = config.train_config(group, seed)
+    parts = {
+        "spinback": _study_part(
+            group_dir, group, seed, base, config, params, progress, _label(group, seed, config)
+        )
+    }
+    if config.paper_setup:
+        ours = parts["spinback"]
+        # The traditional policy already deploys through the paper's module: same balls,
+        # same plan, so its evaluation is the same one.
+        reuse = {
+            p: (ours.results[i], ours.errors[p])
+            for i, p in enumerate(POLICIES)
+            if ours.planners[p] == PAPER_SETUP_PLANNER and p != "drl"
+        }
+        parts["paper"] = _study_part(
+            group_dir / "paper",
+            group,
+            seed,
+            paper_setup_train_config(base),
+            config,
+            params,
+            progress,
+            _label(group, seed, config, "paper"),
+            planner=PAPER_SETUP_PLANNER,
+            reuse=reuse,
+        )
+    return parts
 
 
 def _study_stream(
-    out: Path, group: str, config: StudyConfig, params: BallParams
+    seed_dir: Path, group: str, config: StudyConfig, params: BallParams
 ) -> tuple[list[dict[str, Any]], dict[str, EpisodeErrors]]:
     """The streaming section of one group (or its stored results): every policy of
-    :data:`STREAM_POLICIES` on the study's test balls, seen until ``config.stream_lead``."""
-    group_dir = out / "groups" / group
+    :data:`STREAM_POLICIES` on the first seed's test balls, seen until ``config.stream_lead``."""
+    group_dir = seed_dir / "groups" / group
     done = group_dir / "stream.json"
     if done.exists():
         errors = {
@@ -221,10 +390,10 @@ def _study_stream(
     return results, errors
 
 
-def _lead_curve(out: Path, config: StudyConfig, params: BallParams) -> list[dict[str, Any]]:
+def _lead_curve(seed_dir: Path, config: StudyConfig, params: BallParams) -> list[dict[str, Any]]:
     """``stream-fit`` on ``config.lead_curve_group`` at every lead of ``config.lead_curve``
-    (or the stored curve)."""
-    done = out / "lead_curve.json"
+    (or the stored curve), on the first seed's test balls."""
+    done = seed_dir / "lead_curve.json"
     if done.exists():
         return json.loads(done.read_text())["results"]
     policy = make_policy("stream-fit", config.lead_curve_group, params)
@@ -241,6 +410,87 @@ def _lead_curve(out: Path, config: StudyConfig, params: BallParams) -> list[dict
     ]
     atomic_write_text(done, json.dumps({"results": curve}, indent=2) + "\n")
     return curve
+
+
+def _ci_fields(values: Sequence[float | None], key: str, unit: str = "") -> dict[str, Any]:
+    """``{key}_mean{unit}`` and ``{key}_ci95{unit}`` (the half-width) of per-seed values; both
+    null when a seed has no value (e.g. no median: over half its returns failed)."""
+    if any(v is None for v in values):
+        mean, half = None, None
+    else:
+        mean, half = mean_ci([float(v) for v in values])  # type: ignore[arg-type]
+    return {f"{key}_mean{unit}": mean, f"{key}_ci95{unit}": half}
+
+
+def seed_summary(results: Sequence[Mapping[str, Any]], setup: str) -> list[dict[str, Any]]:
+    """Mean and 95 % Student-t half-width over the seeds, per group and policy.
+
+    Args:
+        results: results objects of one set-up, one per seed × group × policy.
+        setup: the set-up's name (copied into every row).
+
+    Returns:
+        One JSON-ready row per group × policy (first-seen order): ``setup``, ``group``,
+        ``policy``, ``seeds``, ``eta_mean``, ``eta_ci95``, ``landing_error_median_all_mean_m``,
+        ``landing_error_median_all_ci95_m``, ``landing_within_0.2_m_mean``,
+        ``landing_within_0.2_m_ci95`` (half-widths; null for one seed).
+    """
+    rows: dict[tuple[str, str], list[Mapping[str, Any]]] = {}
+    for r in results:
+        rows.setdefault((r["group"], r["policy"]), []).append(r)
+    out = []
+    for (group, policy), rs in rows.items():
+        out.append(
+            {
+                "setup": setup,
+                "group": group,
+                "policy": policy,
+                "seeds": [int(r["seed"]) for r in rs],
+                **_ci_fields([r["eta"] for r in rs], "eta"),
+                **_ci_fields(
+                    [r["landing_error_median_all_m"] for r in rs], "landing_error_median_all", "_m"
+                ),
+                **_ci_fields([r["landing_within_m"]["0.2"] for r in rs], "landing_within_0.2_m"),
+            }
+        )
+    return out
+
+
+def _paired_tests(
+    parts: Mapping[int, Mapping[str, Mapping[str, _Part]]], config: StudyConfig
+) -> list[dict[str, Any]]:
+    """Every pair of :data:`COMPARISONS`, per set-up and group, the seeds' balls pooled."""
+    out = []
+    for setup in SETUPS if config.paper_setup else SETUPS[:1]:
+        for group in config.groups:
+            for a, b in COMPARISONS:
+                by_seed = [parts[s][group][setup].errors for s in config.run_seeds]
+                test = compare([e[a] for e in by_seed], [e[b] for e in by_seed], names=(a, b))
+                out.append(
+                    {"setup": setup, "group": group, "seeds": list(config.run_seeds), **test}
+                )
+    return out
+
+
+def _setups(
+    parts: Mapping[int, Mapping[str, Mapping[str, _Part]]], config: StudyConfig
+) -> dict[str, Any]:
+    """What each set-up deploys with, read off the first seed's policies and configs."""
+    first = parts[config.seed][config.groups[0]]
+    default_solver = inspect.signature(plan_stroke).parameters["solver"].default
+    base = config.train_config(config.groups[0])
+    out: dict[str, Any] = {}
+    for setup, train_config in (("spinback", base), ("paper", paper_setup_train_config(base))):
+        if setup not in first:
+            continue
+        solvers = {p: default_solver for p in POLICIES}
+        solvers["drl"] = train_config.solver
+        out[setup] = {
+            "planners": dict(first[setup].planners),
+            "solvers": solvers,
+            "drl_train_planner": train_config.planner,
+        }
+    return out
 
 
 def run_study(
@@ -261,7 +511,7 @@ def run_study(
         progress: called as training and evaluation advance.
 
     Returns:
-        The results objects, one per group × policy.
+        The results objects of spinback's set-up, one per seed × group × policy.
 
     Raises:
         ValueError: the folder cannot be written, holds a study of other settings, or is in
@@ -289,21 +539,38 @@ def _run_study(
     out.mkdir(parents=True, exist_ok=True)
     check_study_settings(out, {"study": asdict(config), "params": params.to_dict()})
     t0 = time.perf_counter()
-    results: list[dict[str, Any]] = []
-    errors: dict[str, dict[str, EpisodeErrors]] = {}
-    training_time: dict[str, float] = {}
-    for group in config.groups:
-        rows, errs, t_train = _study_group(out, group, config, params, progress)
-        if progress:
-            progress("done", group, 1, 1)
-        results += rows
-        errors[group] = errs
-        training_time[group] = t_train
+    parts: dict[int, dict[str, dict[str, _Part]]] = {}
+    for seed in config.run_seeds:
+        parts[seed] = {}
+        for group in config.groups:
+            parts[seed][group] = _study_group(
+                out / f"seed-{seed}", group, seed, config, params, progress
+            )
+            if progress:
+                progress("done", _label(group, seed, config), 1, 1)
+    setups = [s for s in SETUPS if s in parts[config.seed][config.groups[0]]]
+    results = {
+        setup: [
+            r
+            for seed in config.run_seeds
+            for g in config.groups
+            for r in parts[seed][g][setup].results
+        ]
+        for setup in setups
+    }
+    training_time = {
+        setup: {
+            g: sum(parts[s][g][setup].training_time for s in config.run_seeds)
+            for g in config.groups
+        }
+        for setup in setups
+    }
+    first_dir = out / f"seed-{config.seed}"
     figures_dir = out / "figures"
     figures_dir.mkdir(exist_ok=True)
     curves = {}
     for group in config.groups:
-        curve = _training_curve(out / "groups" / group / "train")
+        curve = _training_curve(first_dir / "groups" / group / "train")
         if curve is not None:
             curves[group] = curve
     drawn = []
@@ -311,47 +578,70 @@ def _run_study(
         figures.figure_training(curves, figures_dir / "training_reward.png")
         drawn.append("figures/training_reward.png")
     streaming: list[dict[str, Any]] = []
-    curve: list[dict[str, Any]] = []
+    lead_curve: list[dict[str, Any]] = []
     t_stream = time.perf_counter()
     if config.stream_lead is not None:
         for group in config.groups:
-            streaming += _study_stream(out, group, config, params)[0]
+            streaming += _study_stream(first_dir, group, config, params)[0]
             if progress:
-                progress("stream", group, 1, 1)
+                progress("stream", _label(group, config.seed, config), 1, 1)
     if config.lead_curve:
-        curve = _lead_curve(out, config, params)
+        lead_curve = _lead_curve(first_dir, config, params)
         figures.figure_lead_curve(
-            curve,
+            lead_curve,
             figures_dir / "lead_curve.png",
             group=config.lead_curve_group,
             limit_m=STREAM_LIMIT_MEDIAN_M.get(config.lead_curve_group),
         )
         drawn.append("figures/lead_curve.png")
     stream_time = time.perf_counter() - t_stream
-    figures.figure_errors(errors, figures_dir / "landing_and_net_errors.png", POLICIES)
+    first_errors = {g: parts[config.seed][g]["spinback"].errors for g in config.groups}
+    figures.figure_errors(first_errors, figures_dir / "landing_and_net_errors.png", POLICIES)
     figures.figure_spin_errors(
-        errors, figures_dir / "spin_errors.png", ("drl", "fit", "traditional")
+        first_errors, figures_dir / "spin_errors.png", ("drl", "fit", "traditional")
     )
     drawn += ["figures/landing_and_net_errors.png", "figures/spin_errors.png"]
+    summary = [row for setup in setups for row in seed_summary(results[setup], setup)]
+    paired = _paired_tests(parts, config)
     run = {
         "command": command,
         "seed": config.seed,
+        "seeds": list(config.run_seeds),
         "episodes": config.episodes,
         "test_episodes": config.test_episodes,
         "groups": list(config.groups),
         "wall_time_s": time.perf_counter() - t0,
-        "training_time_s": training_time,
+        "training_time_s": training_time["spinback"],
+        "paper_setup_training_time_s": training_time.get("paper"),
         "streaming_time_s": stream_time,
         "stream_lead_s": config.stream_lead,
+        "setups": _setups(parts, config),
         "machine": machine_description(),
         "versions": software_versions(),
         "params": params.to_dict(),
     }
-    payload = {"run": run, "results": results, "streaming": streaming, "lead_curve": curve}
+    payload = {
+        "run": run,
+        "results": results["spinback"],
+        "paper_setup": results.get("paper", []),
+        "seed_summary": summary,
+        "paired_tests": paired,
+        "streaming": streaming,
+        "lead_curve": lead_curve,
+    }
     atomic_write_text(out / "results.json", json.dumps(payload, indent=2) + "\n")
-    report = markdown_report(results, figures=drawn, run=run, streaming=streaming, lead_curve=curve)
+    report = markdown_report(
+        [r for r in results["spinback"] if r["seed"] == config.seed],
+        figures=drawn,
+        run=run,
+        streaming=streaming,
+        lead_curve=lead_curve,
+        paper_setup=[r for r in results.get("paper", []) if r["seed"] == config.seed],
+        seed_summary=summary,
+        paired_tests=paired,
+    )
     atomic_write_text(out / "report.md", report)
-    return results
+    return results["spinback"]
 
 
 def groups_from_names(names: Sequence[str] | None) -> tuple[str, ...]:
