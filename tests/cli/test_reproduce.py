@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import json
+import math
+import shutil
 
 import pytest
 from typer.testing import CliRunner
 
 from spinback.cli.main import app
+from spinback.cli.reproduce import _seed_list
 from spinback.experiments.metrics import FAILURE_NAMES
+from spinback.experiments.reproduce import POLICIES
+from spinback.experiments.stats import mean_ci
 from tests.cli.test_evaluate import KEYS
 from tests.tiny import TINY_TRAIN
 
@@ -51,6 +56,28 @@ def test_results_json_schema(study) -> None:
     for r in rows:
         assert set(r) == KEYS and r["episodes"] == 60
         assert 0.0 <= r["eta"] <= 1.0
+    assert data["run"]["seeds"] == [0] and data["run"]["seed"] == 0
+    paper = data["paper_setup"]
+    assert {(r["group"], r["policy"]) for r in paper} == {(r["group"], r["policy"]) for r in rows}
+    assert all(set(r) == KEYS for r in paper)
+    # The traditional policy already plans like the paper: one evaluation serves both set-ups.
+    trad = [r for r in rows if r["policy"] == "traditional"]
+    assert trad == [r for r in paper if r["policy"] == "traditional"]
+    assert data["run"]["setups"]["paper"]["planners"] == dict.fromkeys(POLICIES, "parabolic")
+    assert data["run"]["setups"]["spinback"]["planners"]["fit"] == "aerodynamic"
+    assert set(data["run"]["paper_setup_training_time_s"]) == {"100-0-0-0", "300-1-1-3"}
+    tests = data["paired_tests"]
+    assert {(t["setup"], t["group"], t["a"], t["b"]) for t in tests} == {
+        (s, g, "drl", b)
+        for s in ("spinback", "paper")
+        for g in ("100-0-0-0", "300-1-1-3")
+        for b in ("fit", "traditional")
+    }
+    # One seed: each summary row is that seed's number, without an interval.
+    by = {(r["group"], r["policy"]): r for r in rows}
+    for r in data["seed_summary"]:
+        if r["setup"] == "spinback":
+            assert r["eta_mean"] == by[r["group"], r["policy"]]["eta"] and r["eta_ci95"] is None
 
 
 def test_report_holds_the_numbers_and_figures_exist(study) -> None:
@@ -150,12 +177,17 @@ def test_streaming_section_is_the_results(study) -> None:
 
 def test_second_run_does_not_retrain(study) -> None:
     run_dir, args = study
-    before = {p: p.stat().st_mtime_ns for p in run_dir.glob("groups/*/train/*.pt")}
+    before = {p: p.stat().st_mtime_ns for p in run_dir.rglob("train/*.pt")}
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
     assert "done earlier" in res.output
-    after = {p: p.stat().st_mtime_ns for p in run_dir.glob("groups/*/train/*.pt")}
+    after = {p: p.stat().st_mtime_ns for p in run_dir.rglob("train/*.pt")}
     assert before and before == after
+    assert {p.relative_to(run_dir).parts[:4] for p in before} == {
+        ("seed-0", "groups", g, part)
+        for g in ("100-0-0-0", "300-1-1-3")
+        for part in ("train", "paper")
+    }
 
 
 def test_other_settings_on_the_same_folder_are_refused(study) -> None:
@@ -164,3 +196,116 @@ def test_other_settings_on_the_same_folder_are_refused(study) -> None:
     changed[changed.index("--test-episodes") + 1] = "61"
     res = CliRunner().invoke(app, changed)
     assert res.exit_code != 0 and "other settings" in res.output
+
+
+def test_the_paired_sentences_are_the_paired_tests(study) -> None:
+    """Each paired test's p-values are in the report, in the line of its group."""
+    run_dir, _ = study
+    tests = json.loads((run_dir / "results.json").read_text())["paired_tests"]
+    report = (run_dir / "report.md").read_text()
+    spinback, paper = report.split("## The paper's set-up, side by side")
+    for t in tests:
+        text = spinback if t["setup"] == "spinback" else paper
+        lines = [
+            line
+            for line in text.splitlines()
+            if line.startswith(f"- {t['group']}: ") and f" {t['b']} " in line.replace(";", " ")
+        ]
+        assert lines, t
+        p = t["success"]["p"]
+        shown = "p < 0.0001" if p < 1e-4 else f"p = {p:.2g}"
+        assert any(f"exact McNemar {shown}" in line for line in lines)
+        verdict = "do not differ in returns" if not t["success"]["differ"] else "returns more"
+        assert any(verdict in line for line in lines)
+
+
+def test_the_paper_setup_table_is_there(study) -> None:
+    run_dir, _ = study
+    report = (run_dir / "report.md").read_text()
+    tables = _tables(report)
+    rows = {(r["group"], r["set-up"]): r for r in tables["The paper's set-up, side by side"]}
+    assert rows["300-1-1-3", "paper"]["paper (DRL)"] == "83.3 %"
+    assert rows["300-1-1-3", "spinback"]["paper (DRL)"] == "—"
+    paper = json.loads((run_dir / "results.json").read_text())["paper_setup"]
+    for r in paper:
+        assert rows[r["group"], "paper"][r["policy"]] == f"{100 * r['eta']:.1f} %"
+    assert 'trained with planner = "parabolic"' in report
+
+
+@pytest.fixture(scope="module")
+def two_seeds(tmp_path_factory):
+    out = tmp_path_factory.mktemp("seeds")
+    cfg = out / "train.json"
+    cfg.write_text(json.dumps(TINY_TRAIN))
+    args = [
+        "reproduce",
+        "--out",
+        str(out / "run"),
+        "--episodes",
+        "200",
+        "--test-episodes",
+        "40",
+        "--groups",
+        "100-0-0-0",
+        "--seeds",
+        "0",
+        "1",
+        "--no-paper-setup",
+        "--no-streaming",
+        "--train-config",
+        str(cfg),
+    ]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    return out / "run", args
+
+
+def test_two_seeds_give_their_mean_and_interval(two_seeds) -> None:
+    run_dir, _ = two_seeds
+    data = json.loads((run_dir / "results.json").read_text())
+    assert data["run"]["seeds"] == [0, 1] and data["paper_setup"] == []
+    rows = data["results"]
+    assert sorted({r["seed"] for r in rows}) == [0, 1] and len(rows) == 2 * len(POLICIES)
+    for s in data["seed_summary"]:
+        etas = [r["eta"] for r in rows if r["policy"] == s["policy"]]
+        mean, half = mean_ci(etas)
+        assert s["seeds"] == [0, 1] and s["eta_mean"] == pytest.approx(mean)
+        assert s["eta_ci95"] == pytest.approx(half) and math.isfinite(s["eta_ci95"])
+        within = [r["landing_within_m"]["0.2"] for r in rows if r["policy"] == s["policy"]]
+        assert s["landing_within_0.2_m_ci95"] == pytest.approx(mean_ci(within)[1])
+    # The two seeds are two studies: other balls, another DRL policy.
+    oracle = [r for r in rows if r["policy"] == "oracle"]
+    assert oracle[0]["landing_error_median_all_m"] != oracle[1]["landing_error_median_all_m"]
+    report = (run_dir / "report.md").read_text()
+    summary = _table(_tables(report), "Over the seeds")
+    fit = next(r for r in data["seed_summary"] if r["policy"] == "fit")
+    (cell,) = [r["η"] for r in summary if r["policy"] == "fit"]
+    assert cell == f"{100 * fit['eta_mean']:.1f} ± {100 * fit['eta_ci95']:.1f} %"
+    assert "balls of the 2 seeds (0, 1) pooled" in report
+
+
+def test_resume_skips_the_finished_seed_folders(two_seeds) -> None:
+    """A study stopped after seed 0: the re-run keeps seed 0 and makes seed 1 again, the same."""
+    run_dir, args = two_seeds
+    before = json.loads((run_dir / "results.json").read_text())["results"]
+    seed0 = {p: p.stat().st_mtime_ns for p in (run_dir / "seed-0").rglob("*.pt")}
+    shutil.rmtree(run_dir / "seed-1")
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert "seed 0 100-0-0-0 done earlier" in res.output
+    assert {p: p.stat().st_mtime_ns for p in (run_dir / "seed-0").rglob("*.pt")} == seed0
+    assert (run_dir / "seed-1" / "groups" / "100-0-0-0" / "evaluation.json").exists()
+    after = json.loads((run_dir / "results.json").read_text())["results"]
+    assert after == before
+
+
+def test_seed_options() -> None:
+    assert _seed_list(0, None, None) == ()
+    assert _seed_list(0, [2, 5], None) == (2, 5)
+    assert _seed_list(0, None, 3) == (0, 1, 2)
+    assert _seed_list(4, None, 2) == (4, 5)
+    for seed, seeds, n in ((0, [1], 2), (3, [1, 2], None)):
+        with pytest.raises(ValueError):
+            _seed_list(seed, seeds, n)
+    res = CliRunner().invoke(app, ["reproduce", "--seeds", "1", "1", "--out", "/nonexistent/x"])
+    assert res.exit_code != 0 and "differ" in res.output

@@ -93,7 +93,7 @@ def main(
         typer.Option(
             "--streaming/--no-streaming", help="Add the streaming section and the lead curve."
         ),
-    ] = True,
+    ] = StudyConfig.paper_setup,
 ) -> None:
     """Train the DRL policy per group, evaluate drl / traditional / fit / oracle, report."""
     check_run_folder(out)

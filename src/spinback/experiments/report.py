@@ -338,7 +338,7 @@ def _setup_paragraph(setups: Mapping[str, Any]) -> str:
         for policy, planner in info["planners"].items():
             by_planner.setdefault(planner, []).append(policy)
         plans = " and ".join(
-            f"{_policy_list(ps)} plan with the {planner} planner"
+            f"{_policy_list(ps)} plan{'s' if len(ps) == 1 else ''} with the {planner} planner"
             for planner, ps in by_planner.items()
         )
         solvers = sorted(set(info["solvers"].values()))
