@@ -356,3 +356,56 @@ def figure_learning_curve(
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+
+
+# ----------------------------------------------------------------------------------------------
+# Seed sweeps
+# ----------------------------------------------------------------------------------------------
+
+
+def figure_sweep(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
+    """η and the median landing error per group and policy: mean over seeds ± 95 % CI.
+
+    Args:
+        rows: the aggregate rows of :func:`spinback.experiments.sweep.aggregate` (``group``,
+            ``policy``, ``eta_mean``, ``eta_ci95``, ``landing_error_median_m_mean``,
+            ``landing_error_median_m_ci95``; None where a value is missing).
+        path: PNG file to write.
+    """
+    groups = list(dict.fromkeys(r["group"] for r in rows))
+    policies = list(dict.fromkeys(r["policy"] for r in rows))
+    index = {(r["group"], r["policy"]): r for r in rows}
+    fig = Figure(figsize=(max(7.0, 1.4 * len(groups) + 3), 6.5))
+    axes = fig.subplots(2, 1, sharex=True)
+    width = 0.8 / max(1, len(policies))
+    x = np.arange(len(groups))
+    panels = (
+        ("eta", 100.0, "η (%)", "success rate"),
+        ("landing_error_median_m", 1e3, "median landing error (mm)", "landing error"),
+    )
+    for ax, (key, scale, label, title) in zip(axes, panels, strict=True):
+        for j, policy in enumerate(policies):
+            mean, err = [], []
+            for group in groups:
+                r = index.get((group, policy), {})
+                m, c = r.get(f"{key}_mean"), r.get(f"{key}_ci95")
+                mean.append(np.nan if m is None else scale * m)
+                err.append(0.0 if c is None else scale * c)
+            ax.bar(
+                x + (j - (len(policies) - 1) / 2) * width,
+                mean,
+                width,
+                yerr=err,
+                capsize=3,
+                label=policy,
+                color=_COLOURS.get(policy),
+            )
+        ax.set_ylabel(label)
+        ax.set_ylim(bottom=0.0)  # an interval of a few seeds may reach below 0
+        ax.set_title(f"{title}: mean over seeds ± 95 % CI", fontsize=10)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].legend(fontsize=8, ncol=len(policies))
+    axes[1].set_xticks(x, groups)
+    axes[1].set_xlabel("group")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
