@@ -44,8 +44,9 @@ TORCH_PACKAGE = "learning"
 #: of its render modes (the env sits below experiments; it imports matplotlib lazily).
 MATPLOTLIB_MODULES = ("spinback.experiments.figures", "spinback.env.render")
 
-#: The only module that may import Stable-Baselines3 (an optional extra that loads torch).
-SB3_MODULES = ("spinback.env.sb3",)
+#: The only modules that may import Stable-Baselines3 (an optional extra that loads torch): the
+#: VecEnv adapter and the TD3 baseline built on it.
+SB3_MODULES = ("spinback.env.sb3", "spinback.experiments.sb3_baseline")
 
 
 def _module_name(path: Path) -> str:

@@ -61,6 +61,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "spinback.cli.replay",
         "Replay recordings through the stroke controller, frame by frame; score its predictions.",
     ),
+    "sweep": (
+        "spinback.cli.sweep",
+        "Train and evaluate every (group, seed) cell on Ray or a process pool; mean ± 95 % CI.",
+    ),
     "sb3": (
         "spinback.cli.sb3",
         "Train Stable-Baselines3 TD3 on the racket action per group; score it as sb3-td3.",

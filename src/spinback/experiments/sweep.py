@@ -77,6 +77,7 @@ __all__ = [
     "CI_LEVEL",
     "SweepConfig",
     "aggregate",
+    "format_mean_ci",
     "parse_seeds",
     "resolve_backend",
     "run_cell",
@@ -285,7 +286,10 @@ def aggregate(cells: Sequence[Mapping[str, Any]], policies: Sequence[str]) -> li
     return out
 
 
-def _pm(mean: float | None, ci: float | None, scale: float, unit: str, digits: int) -> str:
+def format_mean_ci(
+    mean: float | None, ci: float | None, scale: float, unit: str, digits: int
+) -> str:
+    """``mean ± ci unit`` scaled (``—`` without a mean, no ``±`` without an interval)."""
     if mean is None:
         return "—"
     text = f"{scale * mean:.{digits}f}"
@@ -313,8 +317,8 @@ def sweep_markdown(rows: Sequence[Mapping[str, Any]], run: Mapping[str, Any]) ->
     ]
     for r in rows:
         n_landing = sum(v is not None for v in r["landing_error_median_m_values"])
-        eta = _pm(r["eta_mean"], r["eta_ci95"], 100, "%", 1)
-        landing = _pm(
+        eta = format_mean_ci(r["eta_mean"], r["eta_ci95"], 100, "%", 1)
+        landing = format_mean_ci(
             r["landing_error_median_m_mean"], r["landing_error_median_m_ci95"], 1e3, "mm", 1
         )
         lines.append(
