@@ -28,7 +28,8 @@ top ``results.json`` and ``report.md``. Re-running skips the groups already eval
 evaluates a trained model without training it again; other settings on the same folder are
 refused (``study.json``).
 
-Needs Stable-Baselines3 (``pip install 'spinback[baselines]'``), which loads torch.
+Needs Stable-Baselines3 (``pip install 'spinback[baselines]'``), which loads torch; it is
+imported when a model is trained or loaded, so that importing this module stays light.
 """
 
 from __future__ import annotations
@@ -44,15 +45,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-try:
-    from stable_baselines3 import TD3
-    from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.noise import NormalActionNoise
-except ImportError as exc:  # pragma: no cover - depends on the environment
-    raise ImportError(
-        "the SB3 baseline needs Stable-Baselines3: pip install 'spinback[baselines]'"
-    ) from exc
-
 from spinback._util.checks import check_integers
 from spinback._util.io import atomic_write_text, check_output_folder, remove_stale_temporaries
 from spinback._util.lock import folder_lock
@@ -61,7 +53,6 @@ from spinback.control.types import HitState, StrokeDecision, StrokeRequest
 from spinback.env.episode import TaskConfig
 from spinback.env.groups import parse_group
 from spinback.env.gym import EnvConfig, action_to_command
-from spinback.env.sb3 import ReturnBallVecEnv
 from spinback.env.spaces import observations
 from spinback.experiments.evaluate import Evaluation, evaluate_policy
 from spinback.experiments.metrics import EpisodeErrors
@@ -71,7 +62,6 @@ from spinback.experiments.run_info import (
     machine_description,
     software_versions,
 )
-from spinback.learning.nets import torch_threads
 from spinback.physics import BallParams
 
 __all__ = [
@@ -160,6 +150,26 @@ def td3_settings(config: Sb3Config, group: str) -> dict[str, Any]:
     }
 
 
+def _sb3() -> tuple[Any, Any, Any, Any]:
+    """TD3, BaseCallback, NormalActionNoise and the VecEnv adapter, imported on first use
+    (Stable-Baselines3 loads torch and matplotlib: importing this module stays light).
+
+    Raises:
+        ImportError: Stable-Baselines3 is not installed.
+    """
+    try:
+        from stable_baselines3 import TD3
+        from stable_baselines3.common.callbacks import BaseCallback
+        from stable_baselines3.common.noise import NormalActionNoise
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError(
+            "the SB3 baseline needs Stable-Baselines3: pip install 'spinback[baselines]'"
+        ) from exc
+    from spinback.env.sb3 import ReturnBallVecEnv
+
+    return TD3, BaseCallback, NormalActionNoise, ReturnBallVecEnv
+
+
 def _train_seed(seed: int) -> int:
     """SB3's integer seed, from the run seed's training stream (never the test balls')."""
     return int(seed_sequence(seed, SeedStream.TRAIN).generate_state(1)[0] >> 1)
@@ -209,7 +219,7 @@ class Sb3Policy:
         """The TD3 model saved at ``path`` (``model.zip``), for ``group``'s test task."""
         task = replace(task or TaskConfig(), group=parse_group(group))
         return cls(
-            TD3.load(path, device="cpu"),
+            _sb3()[0].load(path, device="cpu"),
             EnvConfig(task=task, action=ACTION),
             params or BallParams(),
         )
@@ -228,19 +238,6 @@ class Sb3Policy:
         return StrokeDecision(command=command, hit_estimate=estimate, spin_estimate=None)
 
 
-class _Progress(BaseCallback):
-    """Reports episodes done after every VecEnv step."""
-
-    def __init__(self, report: Callable[[int, int], None], total: int) -> None:
-        super().__init__()
-        self._report = report
-        self._total = total
-
-    def _on_step(self) -> bool:
-        self._report(int(self.num_timesteps), self._total)
-        return True
-
-
 def _train_td3(
     path: Path,
     group: str,
@@ -249,6 +246,17 @@ def _train_td3(
     report: Callable[[int, int], None] | None,
 ) -> dict[str, Any]:
     """Train TD3 on ``group`` and save it to ``path``. Returns its settings and wall time."""
+    TD3, BaseCallback, NormalActionNoise, ReturnBallVecEnv = _sb3()
+    from spinback.learning.nets import torch_threads  # torch, loaded by SB3 anyway
+
+    class Report(BaseCallback):
+        """Reports episodes done after every VecEnv step."""
+
+        def _on_step(self) -> bool:
+            if report is not None:
+                report(int(self.num_timesteps), settings["total_timesteps"])
+            return True
+
     settings = td3_settings(config, group)
     env = ReturnBallVecEnv(settings["n_envs"], group=group, action=ACTION, params=params)
     dim = env.action_space.shape[0]
@@ -270,8 +278,7 @@ def _train_td3(
             device="cpu",
             verbose=0,
         )
-        callback = None if report is None else _Progress(report, settings["total_timesteps"])
-        model.learn(settings["total_timesteps"], callback=callback)
+        model.learn(settings["total_timesteps"], callback=Report())
         model.save(path)
     env.close()
     return {
@@ -413,6 +420,6 @@ def run_sb3_baseline(
 
 
 def _sb3_version() -> str:
-    import stable_baselines3
+    from importlib import metadata
 
-    return str(stable_baselines3.__version__)
+    return metadata.version("stable-baselines3")
