@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.progress import TaskID
 
 from spinback.cli._common import (
     check_run_folder,
@@ -65,7 +66,7 @@ def main(
         raise typer.BadParameter(str(exc)) from exc
     ball = load_params(params)
     with progress_bar() as bar:
-        tasks: dict[str, int] = {}
+        tasks: dict[str, TaskID] = {}
 
         def progress(event: str, group: str, done: int, total: int) -> None:
             if group not in tasks:

@@ -52,7 +52,7 @@ from spinback._util.seeds import SeedStream, seed_sequence
 from spinback.control.types import HitState, StrokeDecision, StrokeRequest
 from spinback.env.episode import TaskConfig
 from spinback.env.groups import parse_group
-from spinback.env.gym import EnvConfig, action_to_command
+from spinback.env.gym import ActionMode, EnvConfig, action_to_command
 from spinback.env.spaces import observations
 from spinback.experiments.evaluate import Evaluation, evaluate_policy
 from spinback.experiments.metrics import EpisodeErrors
@@ -76,7 +76,7 @@ __all__ = [
 #: The baseline's name in results objects and reports.
 POLICY_NAME = "sb3-td3"
 #: The action mode it learns: the 5-d racket command.
-ACTION = "racket"
+ACTION: ActionMode = "racket"
 
 #: progress(event, group, done, total): "train" (episodes done of total), "done" (the group is
 #: evaluated) or "skip" (it was evaluated earlier).
@@ -249,7 +249,7 @@ def _train_td3(
     TD3, BaseCallback, NormalActionNoise, ReturnBallVecEnv = _sb3()
     from spinback.learning.nets import torch_threads  # torch, loaded by SB3 anyway
 
-    class Report(BaseCallback):
+    class Report(BaseCallback):  # type: ignore[misc,valid-type]
         """Reports episodes done after every VecEnv step."""
 
         def _on_step(self) -> bool:
