@@ -148,3 +148,30 @@ def test_a_tiny_sweep_on_local_ray_gives_the_pools_numbers(pool_sweep, tmp_path)
     _, data, _ = _tiny(tmp_path, "ray")
     assert data["run"]["backend"] == "ray" and data["run"]["cells_run"] == 2
     assert data["aggregate"] == pool["aggregate"]
+
+
+def test_a_failed_cell_keeps_the_others_and_a_rerun_runs_only_it(tmp_path, monkeypatch) -> None:
+    from spinback.experiments import sweep
+
+    calls: list[int] = []
+
+    def fake(out, group, seed, config, params):
+        calls.append(seed)
+        if seed == 1 and len(calls) < 4:
+            raise ValueError("cell 1 broke")
+        eta = 0.1 * (seed + 1)
+        row = {"policy": "drl", "eta": eta, "landing_error_median_m": 0.05}
+        return {"group": group, "seed": seed, "results": [row], "training_time_s": {}}
+
+    monkeypatch.setattr(sweep, "run_cell", fake)
+    config = SweepConfig(groups=(GROUP,), seeds=(0, 1, 2))
+    with pytest.raises(ValueError, match="cell 1 broke"):
+        run_sweep(tmp_path, config, backend="serial")
+    assert sorted(p.name for p in (tmp_path / "cells" / GROUP).glob("*.json")) == [
+        "seed-0.json",
+        "seed-2.json",
+    ]
+    rows = run_sweep(tmp_path, config, backend="serial")
+    assert calls == [0, 1, 2, 1]
+    (row,) = rows
+    assert row["seeds"] == [0, 1, 2] and row["eta_mean"] == pytest.approx(0.2)

@@ -45,7 +45,7 @@ import math
 import os
 import re
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from multiprocessing import get_context
@@ -358,46 +358,48 @@ def resolve_backend(backend: str, address: str | None) -> str:
 
 
 Todo = list[tuple[str, int]]
-Finish = Callable[[dict[str, Any]], None]
+#: A finished cell's payload, or the error that stopped it.
+Outcome = dict[str, Any] | Exception
 
 
-def _run_serial(todo: Todo, args: tuple[str, SweepConfig, BallParams], finish: Finish) -> None:
+def _run_serial(todo: Todo, args: tuple[str, SweepConfig, BallParams]) -> Iterator[Outcome]:
     out, config, params = args
     for group, seed in todo:
-        finish(run_cell(out, group, seed, config, params))
+        try:
+            yield run_cell(out, group, seed, config, params)
+        except Exception as exc:
+            yield exc
 
 
 def _run_pool(
-    todo: Todo, args: tuple[str, SweepConfig, BallParams], finish: Finish, workers: int
-) -> None:
+    todo: Todo, args: tuple[str, SweepConfig, BallParams], workers: int
+) -> Iterator[Outcome]:
     out, config, params = args
     # Spawned, not forked: a fork of a process that has started numba's or torch's threads
     # can deadlock.
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
         futures = [pool.submit(run_cell, out, g, s, config, params) for g, s in todo]
         for future in as_completed(futures):
-            finish(future.result())
+            error = future.exception()
+            yield error if isinstance(error, Exception) else future.result()
 
 
 def _run_ray(
-    todo: Todo,
-    args: tuple[str, SweepConfig, BallParams],
-    finish: Finish,
-    workers: int,
-    address: str | None,
-) -> None:
+    todo: Todo, args: tuple[str, SweepConfig, BallParams], workers: int, address: str | None
+) -> Iterator[Outcome]:
     import ray
 
     out, config, params = args
     started = not ray.is_initialized()
     if started:
         if address is None:
+            path = os.environ.get("PYTHONPATH")
             ray.init(
                 num_cpus=workers,
                 include_dashboard=False,
                 log_to_driver=False,
                 # A local Ray's workers find spinback where this process does.
-                runtime_env={"env_vars": {"PYTHONPATH": os.environ.get("PYTHONPATH", "")}},
+                runtime_env={"env_vars": {"PYTHONPATH": path}} if path else None,
             )
         else:
             ray.init(address=address, log_to_driver=False)
@@ -407,7 +409,10 @@ def _run_ray(
         pending = [task.remote(out, g, s, config_ref, params_ref) for g, s in todo]
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
-            finish(ray.get(ready[0]))
+            try:
+                yield ray.get(ready[0])
+            except Exception as exc:  # a RayTaskError is also of the cell's error's type
+                yield exc
     finally:
         if started:
             ray.shutdown()
@@ -471,21 +476,29 @@ def run_sweep(
                 else:
                     todo.append((group, seed))
 
-        def finish(cell: dict[str, Any]) -> None:
-            key = (cell["group"], int(cell["seed"]))
-            atomic_write_text(_cell_file(out, *key), json.dumps(cell, indent=2) + "\n")
-            cells[key] = cell
+        args = (str(out), config, params)
+        if not todo:
+            outcomes: Iterable[Outcome] = ()
+        elif used == "serial":
+            outcomes = _run_serial(todo, args)
+        elif used == "process":
+            outcomes = _run_pool(todo, args, min(workers, len(todo)))
+        else:
+            outcomes = _run_ray(todo, args, workers, address)
+        # Every cell that finishes is kept, also after another one failed: a re-run then
+        # runs only the failed ones.
+        errors: list[Exception] = []
+        for outcome in outcomes:
+            if isinstance(outcome, Exception):
+                errors.append(outcome)
+                continue
+            key = (outcome["group"], int(outcome["seed"]))
+            atomic_write_text(_cell_file(out, *key), json.dumps(outcome, indent=2) + "\n")
+            cells[key] = outcome
             if progress:
                 progress("done", _cell_name(*key), len(cells), total)
-
-        if todo:
-            args = (str(out), config, params)
-            if used == "serial":
-                _run_serial(todo, args, finish)
-            elif used == "process":
-                _run_pool(todo, args, finish, min(workers, len(todo)))
-            else:
-                _run_ray(todo, args, finish, workers, address)
+        if errors:
+            raise errors[0]
         ordered = [cells[(g, s)] for g in config.groups for s in config.seeds]
         rows = aggregate(ordered, config.policies)
         run = {
