@@ -16,7 +16,7 @@ from spinback.cli._app import expand_repeated
 from spinback.cli.main import app
 
 COMMANDS = ["evaluate", "reproduce", "calibrate", "predict", "validate", "train", "finetune"]
-COMMANDS += ["realworld"]
+COMMANDS += ["realworld", "sweep", "sb3"]
 
 
 def test_version_and_short_help() -> None:

@@ -175,3 +175,12 @@ def test_a_failed_cell_keeps_the_others_and_a_rerun_runs_only_it(tmp_path, monke
     assert calls == [0, 1, 2, 1]
     (row,) = rows
     assert row["seeds"] == [0, 1, 2] and row["eta_mean"] == pytest.approx(0.2)
+
+
+def test_the_command_refuses_bad_seeds_and_backends(tmp_path) -> None:
+    out = str(tmp_path / "s")
+    res = CliRunner().invoke(app, ["sweep", "--out", out, "--groups", GROUP, "--seeds", "3-1"])
+    assert res.exit_code == 2 and "runs backwards" in res.output
+    res = CliRunner().invoke(app, ["sweep", "--out", out, "--groups", GROUP, "--backend", "spark"])
+    assert res.exit_code == 2 and "backend must be" in res.output
+    assert not (tmp_path / "s" / "cells").exists()
