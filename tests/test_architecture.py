@@ -47,8 +47,9 @@ MATPLOTLIB_MODULES = ("spinback.experiments.figures", "spinback.env.render")
 #: The only module that may import plotly (the [viewer] extra; lazily, inside its functions).
 PLOTLY_MODULES = ("spinback.experiments.viewer",)
 
-#: The only module that may import Stable-Baselines3 (an optional extra that loads torch).
-SB3_MODULES = ("spinback.env.sb3",)
+#: The only modules that may import Stable-Baselines3 (an optional extra that loads torch): the
+#: VecEnv adapter and the TD3 baseline built on it.
+SB3_MODULES = ("spinback.env.sb3", "spinback.experiments.sb3_baseline")
 
 
 def _module_name(path: Path) -> str:
