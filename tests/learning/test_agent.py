@@ -16,7 +16,23 @@ STATE = 50
 
 
 def _agent(**changes) -> Agent:
-    return Agent(STATE, TrainConfig(**changes), torch.Generator().manual_seed(0))
+    """The generic TD3 agent (the paper's: no prior toward a fit's spin)."""
+    return Agent(STATE, TrainConfig.paper(**changes), torch.Generator().manual_seed(0))
+
+
+def test_the_physics_actor_starts_at_no_correction_and_is_held_near_it() -> None:
+    """π ≡ 0 at the start (the fit's spin); with a flat critic the prior pulls it back to 0."""
+    agent = Agent(STATE, TrainConfig(), torch.Generator().manual_seed(0))
+    s = torch.randn(64, STATE)
+    assert np.array_equal(agent.act(s), np.zeros((64, 3)))
+    rng = np.random.default_rng(0)
+    buffer = ReplayBuffer(1000, STATE)
+    buffer.add(torch.randn(1000, STATE), rng.uniform(-1, 1, (1000, 3)), np.zeros(1000))
+    with torch.no_grad():
+        agent.actor.net[-1].bias.fill_(0.5)  # pushed away from the fit
+    for _ in range(400):
+        agent.update(buffer, rng)
+    assert np.abs(agent.act(s)).mean() < 0.1
 
 
 class _Identity:

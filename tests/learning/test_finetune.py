@@ -35,8 +35,9 @@ from spinback.reality import (
 )
 from tests.tiny import TINY_TRAIN
 
-#: A tiny but real pre-training (the environment's 8 ms frames).
-TINY = TrainConfig(
+#: A tiny but real pre-training of the paper's variant (the environment's 8 ms frames); the
+#: physics learner's fine-training: tests/learning/test_physics_encoder.py.
+TINY = TrainConfig.paper(
     group="100-2-2-2",
     target_mode="random",
     episodes=200,

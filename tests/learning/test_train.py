@@ -72,7 +72,11 @@ def test_run_folder_holds_config_params_log_checkpoint_policy(runs) -> None:
     assert ckpt["buffer"]["rewards"].shape == (1200,)
     result = json.loads((run / "result.json").read_text())
     assert result["episodes"] == 1200
-    assert result["parameters"]["lstm_actor_critics"] == 24_253
+    # LSTM 5 → 50 (4 gates, two biases), actor 63 → 64 → 64 → 3, two critics 66 → 32 → 32 → 1.
+    lstm = 4 * 50 * (5 + 50) + 8 * 50
+    actor = 63 * 64 + 64 + 64 * 64 + 64 + 64 * 3 + 3
+    critics = 2 * (66 * 32 + 32 + 32 * 32 + 32 + 32 + 1)
+    assert result["parameters"]["lstm_actor_critics"] == lstm + actor + critics
     assert -1.0 <= result["moving_reward"] <= 1.0
     assert set(result["encoder"]) >= {"position_mean", "position_p95", "velocity_mean"}
     files = {p.name for p in run.iterdir()}
@@ -143,7 +147,7 @@ def _eta(policy, tasks, params) -> float:
 
 
 def test_short_training_improves_eta_over_the_untrained_policy(tmp_path) -> None:
-    config = TrainConfig(
+    config = TrainConfig.paper(
         episodes=3000,
         encoder_samples=10_000,
         encoder_holdout=500,

@@ -54,6 +54,7 @@ from spinback.physics import BallParams, FlightResult, FlightStatus, Table, fly
 
 __all__ = [
     "RECORDED_TABLE",
+    "STREAM_OUTLIER_SIGMA",
     "FitConfig",
     "FitResult",
     "StateFit",
@@ -82,6 +83,11 @@ _RAGGED_CHUNK = 256  # balls per chunk when windows differ in length (sorted by 
 #: recorded flights, so that the model bounces where the recording bounced and an uncertain
 #: horizontal placement of a lab's frame cannot move a bounce off the table or into a net.
 RECORDED_TABLE = Table(length=30.0, width=30.0, net_overhang=0.0).without_net()
+
+
+#: Robust standard deviations beyond which the streaming fit drops a frame as an outlier (the
+#: setting of ``stream-fit``: a robot's tracker jumps, a second ball).
+STREAM_OUTLIER_SIGMA = 5.0
 
 
 @dataclass(frozen=True)
@@ -176,6 +182,24 @@ class FitConfig:
         """
         hw = tuple(float(x) * 1e-3 for x in noise_mm)
         return cls(noise_halfwidth=hw, spin_range=float(spin_range), **changes)
+
+    @classmethod
+    def for_window(
+        cls, spin_range: float, noise_mm: tuple[float, float, float], *, streaming: bool
+    ) -> FitConfig:
+        """The settings of the ``fit`` policies for a serve group and a kind of window.
+
+        The spin prior's W is at least 1 rad/s (a spin-free group still gets a finite prior),
+        and a streaming window (every frame until the decision) drops outliers beyond
+        :data:`STREAM_OUTLIER_SIGMA` robust standard deviations, as a robot's tracker jumps.
+
+        Args:
+            spin_range: W, rad/s, the group's serve spin range.
+            noise_mm: (3,) mm, the group's noise half-widths.
+            streaming: a streaming window (``stream-fit``) rather than the paper's 20 frames.
+        """
+        fit = cls.for_group(max(float(spin_range), 1.0), noise_mm)
+        return dataclasses.replace(fit, outlier_sigma=STREAM_OUTLIER_SIGMA) if streaming else fit
 
     @property
     def position_sigma(self) -> FloatArray:

@@ -63,7 +63,7 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import ArrayLike, NDArray
 
 from spinback._util.checks import check_integer
-from spinback.control.estimate import FitConfig, estimate_hit_state
+from spinback.control.estimate import STREAM_OUTLIER_SIGMA, FitConfig, estimate_hit_state
 from spinback.control.planner import plan_stroke
 from spinback.control.policies import flag_unusable
 from spinback.control.types import (
@@ -96,9 +96,6 @@ __all__ = [
 ActionMode = Literal["spin", "spin-oracle", "racket"]
 #: Every action mode.
 ACTION_MODES: tuple[ActionMode, ...] = get_args(ActionMode)
-#: Robust standard deviations beyond which spin mode's fit drops a frame of a streaming window
-#: as an outlier: the setting of the ``stream-fit`` policy (a robot's tracker jumps).
-STREAM_OUTLIER_SIGMA = 5.0
 
 _SPIN_MARGIN = 150.0  # rad/s: the bounce adds up to ~115 rad/s to the serve's spin (about x).
 _RENDER_MODES = ["human", "rgb_array"]
@@ -161,9 +158,9 @@ class EnvConfig:
         if self.spin_scale is None:
             object.__setattr__(self, "spin_scale", group.spin_range + _SPIN_MARGIN)
         if self.fit is None:
-            fit = FitConfig.for_group(max(group.spin_range, 1.0), group.noise_mm)
-            if self.task.lead is not None:
-                fit = replace(fit, outlier_sigma=STREAM_OUTLIER_SIGMA)
+            fit = FitConfig.for_window(
+                group.spin_range, group.noise_mm, streaming=self.task.lead is not None
+            )
             object.__setattr__(self, "fit", fit)
         elif not isinstance(self.fit, FitConfig):
             raise ValueError(f"EnvConfig.fit must be a FitConfig or None, got {self.fit!r}")

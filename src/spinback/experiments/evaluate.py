@@ -14,7 +14,7 @@ import numpy as np
 
 from spinback._util.checks import check_integer
 from spinback._util.seeds import SeedStream, seed_sequence
-from spinback.control.estimate import FitConfig
+from spinback.control.estimate import STREAM_OUTLIER_SIGMA, FitConfig
 from spinback.control.policies import FitPolicy, OraclePolicy, TraditionalPolicy
 from spinback.control.types import PlannerName, Policy
 from spinback.env.episode import TaskConfig, play, sample_tasks
@@ -36,8 +36,6 @@ __all__ = [
 #: Policy names the command line accepts.
 POLICIES = ("oracle", "traditional", "fit", "stream-fit", "drl")
 
-#: Robust standard deviations beyond which ``stream-fit`` drops a frame as an outlier.
-STREAM_OUTLIER_SIGMA = 5.0
 
 #: s, the decision lead of a streaming window when ``stream-fit`` is asked for without one.
 DEFAULT_LEAD = 0.15
@@ -100,14 +98,14 @@ def make_policy(
         ValueError: an unknown name, or ``drl`` without a checkpoint.
     """
     group = parse_group(group)
-    fit = FitConfig.for_group(max(group.spin_range, 1.0), group.noise_mm)
+    fit = FitConfig.for_window(group.spin_range, group.noise_mm, streaming=False)
     if name == "oracle":
         return OraclePolicy(params, planner=planner or "aerodynamic")
     if name == "fit":
         return FitPolicy(params, fit, planner=planner or "aerodynamic")
     if name == "stream-fit":
         # A robot's window: outliers (tracking jumps) dropped before the final fit.
-        stream = replace(fit, outlier_sigma=STREAM_OUTLIER_SIGMA)
+        stream = FitConfig.for_window(group.spin_range, group.noise_mm, streaming=True)
         return FitPolicy(params, stream, planner=planner or "aerodynamic", name="stream-fit")
     if name == "traditional":
         return TraditionalPolicy(params, fit, planner=planner or "parabolic")

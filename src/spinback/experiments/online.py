@@ -33,7 +33,7 @@ from spinback._util.seeds import SeedStream, seed_sequence
 from spinback.control.types import StrokeDecision, StrokeRequest
 from spinback.learning.agent import ACTION_SIZE
 from spinback.learning.finetune import FinetuneConfig, finetune
-from spinback.learning.policy import DrlPolicy, deploy
+from spinback.learning.policy import DrlPolicy
 from spinback.physics import BallParams
 from spinback.reality.strokes import StrokeLog, reward_from_log, write_strokes
 from spinback.reality.world import RealWorld
@@ -67,22 +67,10 @@ class ExploringPolicy:
     name: str = "drl-exploring"
 
     def decide(self, request: StrokeRequest) -> StrokeDecision:
-        """The policy's stroke for a spin of clip(π(s) + noise·ξ, −1, 1) × bound."""
-        _, hit = self.policy.estimate(request)
-        bound = self.policy.spin_bound
-        action = hit.w / bound + self.noise * self.rng.standard_normal((len(hit), ACTION_SIZE))
-        spin = np.clip(action, -1.0, 1.0) * bound
-        hit = dataclasses.replace(hit, w=spin)
-        command = deploy(
-            hit,
-            spin,
-            request.target,
-            request.net_height,
-            self.policy.params,
-            planner=self.policy.planner,
-            solver=self.policy.solver,
-        )
-        return StrokeDecision(command=command, hit_estimate=hit, spin_estimate=spin.copy())
+        """The policy's stroke for the action clip(π(s) + noise·ξ, −1, 1)."""
+        enc, action = self.policy.encoded(request)
+        noisy = action + self.noise * self.rng.standard_normal((len(enc.hit), ACTION_SIZE))
+        return self.policy.deploy_actions(request, enc, np.clip(noisy, -1.0, 1.0))
 
 
 @dataclass(frozen=True)

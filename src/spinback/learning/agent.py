@@ -145,6 +145,13 @@ class Agent:
     def __init__(self, state_size: int, config: TrainConfig, generator: torch.Generator) -> None:
         self.config = config
         self.actor = build(lambda: Actor(state_size, config.actor_hidden), generator)
+        if config.encoder == "physics":
+            # The physics actor corrects the fit's spin: it starts at no correction (π ≡ 0,
+            # the fit itself) and learns to move away only where the rewards say so.
+            last = self.actor.net[-1]
+            with torch.no_grad():
+                last.weight.zero_()
+                last.bias.zero_()
         self.critic1 = build(lambda: Critic(state_size, config.critic_hidden), generator)
         self.critic2 = build(lambda: Critic(state_size, config.critic_hidden), generator)
         self.actor_optimizer = torch.optim.Adam(
@@ -217,6 +224,10 @@ class Agent:
             pi = self.actor(states)
             q = torch.minimum(self.critic1(states, pi), self.critic2(states, pi))
             actor_loss = -q.mean()
+            if self.config.encoder == "physics" and self.config.actor_prior_weight > 0:
+                # A Gaussian prior on the correction: the fit's spin (a = 0) is the MAP
+                # estimate, and only a Q gradient stronger than the prior moves the actor.
+                actor_loss = actor_loss + self.config.actor_prior_weight * (pi**2).sum(-1).mean()
             if anchor is not None and anchor_weight > 0:
                 with torch.no_grad():
                     pi_anchor = anchor(states)

@@ -12,7 +12,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
 from spinback._util.checks import check_integers, from_fields
 from spinback._util.io import atomic_write_text, read_json
@@ -20,7 +20,12 @@ from spinback.control.types import PLANNERS, SOLVERS, PlannerName, SolverName
 from spinback.env.episode import TARGET_MODES, TargetMode
 from spinback.env.groups import parse_group
 
-__all__ = ["SIZE_LIMITS", "TrainConfig"]
+__all__ = ["ENCODERS", "PAPER_SETTINGS", "SIZE_LIMITS", "EncoderKind", "TrainConfig"]
+
+#: The learner's encoder (see :attr:`TrainConfig.encoder`).
+EncoderKind = Literal["physics", "paper"]
+#: Every encoder kind.
+ENCODERS: tuple[EncoderKind, ...] = get_args(EncoderKind)
 
 #: The largest value of each size field of :class:`TrainConfig`, checked before anything is
 #: allocated: beyond these a run needs more memory or time than any machine spinback targets
@@ -48,13 +53,32 @@ SIZE_LIMITS: dict[str, int] = {
 }
 
 
+#: The paper variant's settings where they differ from the physics learner's defaults:
+#: :meth:`TrainConfig.paper` applies them (``spinback train --encoder paper``).
+PAPER_SETTINGS: dict[str, Any] = {
+    "encoder": "paper",
+    "encoder_samples": 40_000,
+    "encoder_steps": 4_000,
+    "encoder_head_steps": 4_000,
+    "updates_per_batch": 200,
+    "warmup_episodes": 2_000,
+}
+
+
 def _is_number(x: Any) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool)
 
 
 def _checked_type(name: str, value: Any, default: Any) -> Any:
     """``value`` with the type of the field's default (ints accepted for floats, lists for
-    tuples), or a ValueError naming the field."""
+    tuples; None or a number for a field whose default is None), or a ValueError naming the
+    field."""
+    if default is None:
+        if value is None:
+            return None
+        if not _is_number(value) or not math.isfinite(value):
+            raise ValueError(f"TrainConfig.{name} must be None or a finite number, got {value!r}")
+        return float(value)
     if isinstance(default, tuple):
         if isinstance(value, tuple | list) and all(_is_number(v) for v in value):
             return tuple(value)
@@ -77,9 +101,10 @@ class TrainConfig:
 
     Sizes are bounded by :data:`SIZE_LIMITS` (a ValueError names the field).
 
-    Defaults train one group in about two minutes on two CPU cores; the architecture fields
-    default to the paper's (LSTM state 50, three dense layers per network, Adam 1e-3 with betas
-    0.9/0.999).
+    Defaults are the physics-informed learner's (``encoder="physics"``);
+    :meth:`TrainConfig.paper` gives the paper's variant with the sizes it was tuned with. The
+    architecture fields default to the paper's (LSTM state 50, three dense layers per network,
+    Adam 1e-3 with betas 0.9/0.999).
     """
 
     # ---------------------------------------------------------------- task -------------------
@@ -111,20 +136,44 @@ class TrainConfig:
     solver: SolverName = "minnorm"
     """Inverse racket solver: ``"minnorm"`` (vector form) or ``"quadratic"`` (the paper's)."""
 
+    lead: float | None = None
+    """s, None for the paper's window (the first ``n_points`` frames); a number for the
+    streaming window: every frame until ``lead`` before the ball reaches the hitting plane
+    (``n_points`` is then unused; only ``encoder="physics"`` reads such windows)."""
+
     # ---------------------------------------------------------------- encoder ----------------
+    encoder: EncoderKind = "physics"
+    """``"physics"``: the physics-informed learner (:mod:`spinback.learning.prior`): the
+    trajectory fit's hit state and spin, an LSTM over its residuals that learns the fit's
+    error, an actor that corrects the fit's spin within ``residual_sigmas`` of its
+    uncertainty. ``"paper"``: the paper's LSTM over the raw positions, the actor's spin
+    within ±``spin_bound``."""
+    residual_sigmas: float = 3.0
+    """``encoder="physics"``: the actor's a = ±1 moves the fit's spin by this many of its
+    posterior standard deviations (per axis)."""
+    residual_floor: float = 0.0
+    """``encoder="physics"``, rad/s: the least half-width of the actor's spin correction (a
+    systematic offset the posterior does not know of, e.g. the parabolic planner's drag)."""
+    actor_prior_weight: float = 3.0
+    """``encoder="physics"``: weight β of the actor's extra loss β·mean‖a‖², a prior that holds
+    the correction at the fit's spin unless the critics' gradient outweighs it (3: of 0.3 and
+    3, the smaller landing error on the tuning seed 100's own test balls, docs/learning.md)."""
     lstm_hidden: int = 50
     """LSTM state size; the agent's state (paper: 50)."""
     head_hidden: tuple[int, ...] = (64, 64)
     """Widths of the encoder's prediction head (LSTM state → hitting-plane x, z, v, t)."""
-    encoder_samples: int = 40_000
-    """Pre-training balls drawn from the group's environment (same noise as the agent's)."""
+    encoder_samples: int = 10_000
+    """Pre-training balls drawn from the group's environment (same noise as the agent's); the
+    paper variant's 40,000 (:data:`PAPER_SETTINGS`) buys the physics encoder nothing: it learns
+    only the fit's error."""
     encoder_holdout: int = 2_000
     """Further balls, never trained on, on which the encoder's error is reported."""
-    encoder_steps: int = 4_000
-    """Adam steps of the joint LSTM + head pre-training (more, smaller steps beat fewer large
-    ones at equal cost: ``benchmarks/bench_learning.py`` measures the held-out error)."""
-    encoder_head_steps: int = 4_000
-    """Further Adam steps of the head alone on the frozen LSTM's states (cheap: no LSTM)."""
+    encoder_steps: int = 500
+    """Adam steps of the joint LSTM + head pre-training (the paper variant: 4,000; more,
+    smaller steps beat fewer large ones at equal cost: ``benchmarks/bench_learning.py``)."""
+    encoder_head_steps: int = 1_000
+    """Further Adam steps of the head alone on the frozen LSTM's states (cheap: no LSTM; the
+    paper variant: 4,000)."""
     encoder_batch: int = 256
     """Minibatch size of the pre-training (an LSTM step at 256 costs a third of one at 512)."""
     encoder_lr: float = 1e-2
@@ -132,9 +181,10 @@ class TrainConfig:
 
     # ---------------------------------------------------------------- agent ------------------
     actor_hidden: tuple[int, ...] = (64, 64)
-    """Actor widths: state 50 → 64 → 64 → 3 relative spin (three dense layers)."""
+    """Actor widths: state → 64 → 64 → 3 relative spin (three dense layers; the state is the
+    LSTM's 50, plus the fit's 13 features for the physics encoder)."""
     critic_hidden: tuple[int, ...] = (32, 32)
-    """Each critic's widths: (state 50 + action 3) → 32 → 32 → 1 (three dense layers)."""
+    """Each critic's widths: (state + action 3) → 32 → 32 → 1 (three dense layers)."""
     lr: float = 1e-3
     """Adam learning rate of actor and critics (paper: 0.001)."""
     betas: tuple[float, float] = (0.9, 0.999)
@@ -144,8 +194,9 @@ class TrainConfig:
     bounce adds up to ~100 rad/s of topspin, so the hitting-plane spin exceeds W."""
     episodes_per_batch: int = 500
     """Episodes simulated together (one ``sample_tasks`` → ``play`` call) between updates."""
-    updates_per_batch: int = 200
-    """Gradient steps of the critics after each batch of episodes."""
+    updates_per_batch: int = 50
+    """Gradient steps of the critics after each batch of episodes (the paper variant: 200;
+    the physics actor starts at the fit and needs a quarter of them)."""
     batch_size: int = 256
     """Replay minibatch size."""
     buffer_size: int = 50_000
@@ -156,9 +207,10 @@ class TrainConfig:
     """Std of the Gaussian noise added to the actor's tanh output (units of the bound)."""
     exploration_noise_final: float = 0.02
     """Exploration std at the last episode (linear decay from ``exploration_noise``)."""
-    warmup_episodes: int = 2_000
+    warmup_episodes: int = 1_000
     """First episodes act uniformly at random in the spin box (fills the replay buffer); a
-    batch that starts inside the warm-up is played wholly at random."""
+    batch that starts inside the warm-up is played wholly at random (the paper variant:
+    2,000)."""
 
     # ---------------------------------------------------------------- logging ----------------
     log_window: int = 1_000
@@ -178,6 +230,7 @@ class TrainConfig:
         parse_group(self.group)  # raises ValueError naming a bad group
         for name, allowed in (
             ("target_mode", TARGET_MODES),
+            ("encoder", ENCODERS),
             ("planner", PLANNERS),
             ("solver", SOLVERS),
         ):
@@ -229,14 +282,30 @@ class TrainConfig:
                     f"TrainConfig.{name} = {list(widths)} is above its limits (at most "
                     f"{SIZE_LIMITS['layers']} layers of at most {SIZE_LIMITS['width']:,} units)"
                 )
-        for name in ("encoder_lr", "lr", "spin_bound_factor", "obs_interval"):
+        for name in ("encoder_lr", "lr", "spin_bound_factor", "obs_interval", "residual_sigmas"):
             if getattr(self, name) <= 0:
                 raise ValueError(
                     f"TrainConfig.{name} must be positive, got {getattr(self, name)!r}"
                 )
         if len(self.betas) != 2 or not all(0.0 <= b < 1.0 for b in self.betas):
             raise ValueError(f"TrainConfig.betas must be two numbers in [0, 1), got {self.betas!r}")
-        for name in ("exploration_noise", "exploration_noise_final", "drop_prob", "latency"):
+        if self.lead is not None and not 0.0 <= self.lead < 2.0:
+            raise ValueError(
+                f"TrainConfig.lead must be None or seconds in [0, 2), got {self.lead!r}"
+            )
+        if self.lead is not None and self.encoder != "physics":
+            raise ValueError(
+                "TrainConfig.lead (a streaming window) needs encoder='physics': the paper's "
+                f"encoder reads a fixed window of n_points frames, got encoder={self.encoder!r}"
+            )
+        for name in (
+            "exploration_noise",
+            "exploration_noise_final",
+            "drop_prob",
+            "latency",
+            "residual_floor",
+            "actor_prior_weight",
+        ):
             if getattr(self, name) < 0:
                 raise ValueError(
                     f"TrainConfig.{name} must be non-negative, got {getattr(self, name)!r}"
@@ -251,6 +320,13 @@ class TrainConfig:
     def spin_bound(self) -> float:
         """rad/s per axis: the largest spin the actor can output (at least 1 rad/s)."""
         return self.spin_bound_factor * max(self.spin_range, 1.0 / self.spin_bound_factor)
+
+    @classmethod
+    def paper(cls, **changes: Any) -> TrainConfig:
+        """The paper's variant (``encoder="paper"``) with the sizes it was tuned with
+        (:data:`PAPER_SETTINGS`: a longer encoder pre-training and more critic steps than the
+        physics learner needs); ``changes`` override any field."""
+        return cls(**{**PAPER_SETTINGS, **changes})
 
     def replace(self, **changes: Any) -> TrainConfig:
         """A copy with some fields changed (validated like the original)."""

@@ -25,18 +25,22 @@ from torch import nn
 
 from spinback.control.types import HitState
 from spinback.learning.nets import mlp
+from spinback.learning.prior import FEATURE_NAMES, INPUT_CHANNELS, PhysicsPrior
 
 __all__ = [
     "POSITION_REFERENCE",
     "POSITION_SCALE",
     "VELOCITY_SCALE",
     "EncoderErrors",
+    "PhysicsEncoder",
     "TrajectoryEncoder",
     "encoder_errors",
     "fill_dropped",
+    "hit_errors",
     "hit_targets",
     "normalise_positions",
     "pretrain_encoder",
+    "residual_targets",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -144,11 +148,12 @@ class TrajectoryEncoder(nn.Module):
         hidden: int = 50,
         head_hidden: tuple[int, ...] = (64, 64),
         outputs: int = len(_TARGETS),
+        inputs: int = 3,
     ) -> None:
         super().__init__()
-        if outputs < 1:
-            raise ValueError(f"outputs must be positive, got {outputs!r}")
-        self.lstm = nn.LSTM(input_size=3, hidden_size=hidden, batch_first=True)
+        if outputs < 1 or inputs < 1:
+            raise ValueError(f"outputs and inputs must be positive, got {outputs!r}, {inputs!r}")
+        self.lstm = nn.LSTM(input_size=inputs, hidden_size=hidden, batch_first=True)
         self.head = mlp([hidden, *head_hidden, outputs], activation=nn.Tanh)
         self.register_buffer("target_mean", torch.zeros(outputs))
         self.register_buffer("target_std", torch.ones(outputs))
@@ -158,14 +163,26 @@ class TrajectoryEncoder(nn.Module):
         """Size of the agent's state (the LSTM's hidden size)."""
         return int(self.lstm.hidden_size)
 
-    def state(self, x: torch.Tensor) -> torch.Tensor:
-        """Final LSTM hidden state, (N, hidden), of normalised inputs x (N, K, 3)."""
-        _, (h, _) = self.lstm(x)
+    def state(self, x: torch.Tensor, lengths: torch.Tensor | None = None) -> torch.Tensor:
+        """Final LSTM hidden state, (N, hidden), of normalised inputs x (N, K, inputs).
+
+        ``lengths`` (N,) int: read only each sequence's first frames (a padded batch of
+        windows of different lengths); None reads all K.
+        """
+        if lengths is None or bool((lengths == x.shape[1]).all()):
+            _, (h, _) = self.lstm(x)
+        else:
+            packed = nn.utils.rnn.pack_padded_sequence(
+                x, lengths.cpu(), batch_first=True, enforce_sorted=False
+            )
+            _, (h, _) = self.lstm(packed)  # h comes back in the batch's own order
         return h[-1]
 
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(state (N, hidden), standardised prediction (N, 6)) of normalised inputs (N, K, 3)."""
-        h = self.state(x)
+    def forward(
+        self, x: torch.Tensor, lengths: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(state (N, hidden), standardised prediction (N, outputs)) of inputs (N, K, inputs)."""
+        h = self.state(x, lengths)
         return h, self.head(h)
 
     def to_si(self, prediction: torch.Tensor) -> torch.Tensor:
@@ -193,6 +210,79 @@ class TrajectoryEncoder(nn.Module):
         n = si.shape[0]
         p = np.column_stack([si[:, 0], np.full(n, float(y_hit)), si[:, 1]])
         return h, HitState(t=si[:, 5].copy(), p=p, v=si[:, 2:5].copy(), w=np.zeros((n, 3)))
+
+
+class PhysicsEncoder(TrajectoryEncoder):
+    """The physics-informed encoder: an LSTM over the fit's residuals, a head → the fit's error.
+
+    It reads :attr:`PhysicsPrior.inputs <spinback.learning.prior.PhysicsPrior>` (per frame:
+    the fit's residual in noise units, validity, time) and predicts the error of the fit's
+    hit-plane state (x, z, v, t; standardised by ``target_mean`` / ``target_std``). The
+    agent's state is the LSTM's state followed by the fit's standardised features
+    (:data:`~spinback.learning.prior.FEATURE_NAMES`), so the actor sees what the fit found
+    and how sure it is.
+
+    Buffers (set by the pre-training): ``feature_mean`` / ``feature_std`` standardise the
+    features; ``residual_gate`` (6,) is 1 where the head's correction lowered the held-out
+    error of that component and 0 where the fit's own value is kept.
+    """
+
+    def __init__(self, hidden: int = 50, head_hidden: tuple[int, ...] = (64, 64)) -> None:
+        super().__init__(hidden, head_hidden, outputs=len(_TARGETS), inputs=INPUT_CHANNELS)
+        n_features = len(FEATURE_NAMES)
+        self.register_buffer("feature_mean", torch.zeros(n_features))
+        self.register_buffer("feature_std", torch.ones(n_features))
+        self.register_buffer("residual_gate", torch.ones(len(_TARGETS)))
+
+    @property
+    def state_size(self) -> int:
+        """Size of the agent's state: the LSTM's hidden size plus the fit's features."""
+        return int(self.lstm.hidden_size) + len(FEATURE_NAMES)
+
+    def set_feature_scale(self, features: FloatArray) -> None:
+        """Standardise the features by their mean and std over ``features`` (N, F)."""
+        std = features.std(axis=0)
+        self.feature_mean.copy_(torch.from_numpy(features.mean(axis=0)).float())
+        self.feature_std.copy_(torch.from_numpy(np.where(std > 0, std, 1.0)).float())
+
+    def agent_state(self, h: torch.Tensor, features: FloatArray) -> torch.Tensor:
+        """The agent's state (N, state_size): the LSTM state h and the standardised features,
+        clipped to ±5 standard deviations (a failed fit's features are far out)."""
+        f = (torch.from_numpy(features).float() - self.feature_mean) / self.feature_std
+        return torch.cat([h, f.clamp(-5.0, 5.0)], dim=1)
+
+    @torch.no_grad()
+    def predicted_error(self, prior: PhysicsPrior) -> tuple[torch.Tensor, FloatArray]:
+        """(LSTM state (N, hidden), the head's predicted error of the fit's hit state (N, 6)
+        in SI units, before the gate)."""
+        h = self.state(torch.from_numpy(prior.inputs), torch.from_numpy(prior.lengths))
+        return h, self.to_si(self.head(h)).double().numpy()
+
+    @torch.no_grad()
+    def encode_prior(self, prior: PhysicsPrior, y_hit: float) -> tuple[torch.Tensor, HitState]:
+        """The agent's states and the corrected hit-plane estimate of N fitted balls.
+
+        Args:
+            prior: the balls' physics prior.
+            y_hit: m, the hitting plane.
+
+        Returns:
+            (state (N, state_size) float32, HitState: the fit's state plus the gated
+            correction where the fit is usable, its spin the fit's).
+        """
+        h, correction = self.predicted_error(prior)
+        correction = correction * self.residual_gate.double().numpy()
+        correction[~prior.usable] = 0.0
+        est = hit_targets(prior.hit) + correction
+        n = est.shape[0]
+        p = np.column_stack([est[:, 0], np.full(n, float(y_hit)), est[:, 1]])
+        hit = HitState(t=est[:, 5].copy(), p=p, v=est[:, 2:5].copy(), w=prior.hit.w.copy())
+        return self.agent_state(h, prior.features), hit
+
+
+def residual_targets(prior: PhysicsPrior, truth: HitState) -> FloatArray:
+    """The physics encoder's targets: true minus fitted hit-plane state, (N, 6) SI units."""
+    return hit_targets(truth) - hit_targets(prior.hit)
 
 
 @dataclass(frozen=True)
@@ -223,6 +313,11 @@ def encoder_errors(
 ) -> EncoderErrors:
     """The encoder's errors on normalised inputs ``x`` against the true states ``hit``."""
     _, est = encoder.encode(x, float(hit.p[0, 1]) if len(hit) else 0.0)
+    return hit_errors(est, hit)
+
+
+def hit_errors(est: HitState, hit: HitState) -> EncoderErrors:
+    """The errors of hitting-plane estimates ``est`` against the true states ``hit``."""
     dp = np.hypot(est.p[:, 0] - hit.p[:, 0], est.p[:, 2] - hit.p[:, 2])
     dv = np.linalg.norm(est.v - hit.v, axis=1)
     return EncoderErrors(
@@ -249,6 +344,7 @@ def pretrain_encoder(
     resume: dict[str, Any] | None = None,
     save: Callable[[dict[str, Any]], None] | None = None,
     save_every_s: float = 5.0,
+    lengths: NDArray[np.int64] | None = None,
 ) -> list[float]:
     """Supervised pre-training: MSE of the standardised hitting-plane state.
 
@@ -266,6 +362,7 @@ def pretrain_encoder(
         encoder: the module, trained in place (its target buffers are set here).
         x: (N, K, 3) normalised inputs.
         targets: (N, outputs) in SI units, e.g. (N, 6) from :func:`hit_targets`.
+        lengths: (N,) int, frames of each sequence to read (None: all).
         steps: joint steps.
         head_steps: head-only steps.
         batch: minibatch size.
@@ -289,6 +386,11 @@ def pretrain_encoder(
     encoder.target_std.copy_(torch.from_numpy(std).float())
     xt = torch.from_numpy(np.ascontiguousarray(x))
     yt = torch.from_numpy((targets - mean) / std).float()
+    lt = None if lengths is None else torch.from_numpy(np.asarray(lengths, dtype=np.int64))
+
+    def lengths_of(i: torch.Tensor) -> torch.Tensor | None:
+        return None if lt is None else lt[i]
+
     n = xt.shape[0]
     total = steps + head_steps
     losses: list[float] = []
@@ -344,10 +446,16 @@ def pretrain_encoder(
                 last_save = time.monotonic()
 
     encoder.train()
-    run(0, list(encoder.parameters()), steps, lambda i: ((encoder(xt[i])[1] - yt[i]) ** 2).mean())
+    run(
+        0,
+        list(encoder.parameters()),
+        steps,
+        lambda i: ((encoder(xt[i], lengths_of(i))[1] - yt[i]) ** 2).mean(),
+    )
     if head_steps:
         with torch.no_grad():
-            h = torch.cat([encoder.state(xt[k : k + 8192]) for k in range(0, n, 8192)])
+            chunks = [torch.arange(k, min(k + 8192, n)) for k in range(0, n, 8192)]
+            h = torch.cat([encoder.state(xt[c], lengths_of(c)) for c in chunks])
         run(
             1,
             list(encoder.head.parameters()),

@@ -73,16 +73,18 @@ from spinback._util.checks import check_integers, from_fields
 from spinback._util.io import atomic_write_text, check_output_folder, remove_stale_temporaries
 from spinback._util.lock import LOCK_NAME, folder_lock
 from spinback._util.seeds import SeedStream, seed_sequence
-from spinback.control.types import HitState
+from spinback.control.policies import flag_unusable
 from spinback.learning.agent import Agent, ReplayBuffer
 from spinback.learning.config import TrainConfig
-from spinback.learning.encoder import normalise_positions
 from spinback.learning.nets import torch_threads
 from spinback.learning.policy import (
     ENCODER_FILE,
     POLICY_FILE,
     DrlPolicy,
+    Encoded,
+    SpinMap,
     deploy,
+    encode_observations,
     load_state,
     save_state,
 )
@@ -304,25 +306,30 @@ def _check_log(log: StrokeLog, policy: DrlPolicy) -> None:
             f"the stroke log's hitting plane {y_hit.tolist()} m differs from the policy's "
             f"{policy.y_hit!r} m"
         )
-    over = np.abs(log.spin) > policy.spin_bound * (1.0 + _SPIN_TOL)
+
+
+def _check_actions(log: StrokeLog, actions: np.ndarray) -> None:
+    """The logged spins must be ones the actor can give (|a| ≤ 1 per axis)."""
+    over = ~(np.abs(actions) <= 1.0 + _SPIN_TOL)
     if over.any():
         i = int(np.flatnonzero(over.any(axis=1))[0])
         raise ValueError(
             f"stroke id {int(log.stroke[i])}: spin {log.spin[i].tolist()} rad/s is outside the "
-            f"actor's range ±{policy.spin_bound!r} rad/s: not a stroke of this policy"
+            f"actor's range for this stroke (action {actions[i].tolist()}): not a stroke of "
+            "this policy"
         )
 
 
-def _check_commands(log: StrokeLog, policy: DrlPolicy, hit: HitState) -> None:
+def _check_commands(log: StrokeLog, policy: DrlPolicy, encoded: Encoded) -> None:
     """The logged commands must be this run's deploy function of the logged spin.
 
     Args:
         log: the strokes.
         policy: the pre-trained policy.
-        hit: the encoder's hitting-plane estimate of the logged observations.
+        encoded: the encoder's view of the logged observations.
     """
     command = deploy(
-        hit,
+        encoded.hit,
         log.spin,
         log.target,
         log.net_height,
@@ -330,6 +337,7 @@ def _check_commands(log: StrokeLog, policy: DrlPolicy, hit: HitState) -> None:
         planner=policy.planner,
         solver=policy.solver,
     )
+    command = flag_unusable(command, encoded.usable)
     feasible = np.asarray(command.feasible, dtype=bool)
     swung = log.feasible
     bad = feasible != swung
@@ -367,16 +375,20 @@ def transitions_from_log(
     """
     log = _joined(strokes)
     _check_log(log, policy)
-    x = normalise_positions(log.positions, log.obs_dt)
     with torch_threads(1):
-        states, hit = policy.encoder.encode(x, policy.y_hit)
+        encoded = encode_observations(
+            policy.encoder,
+            log.positions,
+            log.obs_dt,
+            policy.y_hit,
+            params=policy.params,
+            fit=policy.fit,
+        )
+    actions = encoded.action(log.spin, policy.spin_map or SpinMap("paper", policy.spin_bound))
+    _check_actions(log, actions)
     if check_commands:
-        _check_commands(log, policy, hit)
-    return Transitions(
-        states=states.float(),
-        actions=np.asarray(log.spin, dtype=np.float64) / policy.spin_bound,
-        rewards=reward_from_log(log),
-    )
+        _check_commands(log, policy, encoded)
+    return Transitions(states=encoded.states.float(), actions=actions, rewards=reward_from_log(log))
 
 
 # ----------------------------------------------------------------------------------------------

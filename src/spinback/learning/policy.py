@@ -17,12 +17,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from spinback._util import manifest
 from spinback._util.io import atomic_write_bytes
+from spinback.control.estimate import FitConfig
 from spinback.control.planner import plan_stroke
+from spinback.control.policies import flag_unusable
 from spinback.control.types import (
     HitState,
     PlannerName,
@@ -31,18 +34,25 @@ from spinback.control.types import (
     StrokeDecision,
     StrokeRequest,
 )
+from spinback.env.groups import parse_group
 from spinback.learning.agent import Actor
-from spinback.learning.config import TrainConfig
-from spinback.learning.encoder import TrajectoryEncoder, normalise_positions
+from spinback.learning.config import EncoderKind, TrainConfig
+from spinback.learning.encoder import PhysicsEncoder, TrajectoryEncoder, normalise_positions
 from spinback.learning.nets import empty, torch_threads
+from spinback.learning.prior import PhysicsPrior, physics_prior, spin_of_action
 from spinback.physics import BallParams
 
 __all__ = [
     "ENCODER_FILE",
     "POLICY_FILE",
     "DrlPolicy",
+    "Encoded",
+    "SpinMap",
     "deploy",
+    "encode_observations",
+    "fit_config",
     "load_state",
+    "make_encoder",
 ]
 
 #: Files of a run folder that a policy needs (beside config.json and params.json).
@@ -104,20 +114,135 @@ def deploy(
     )
 
 
-@dataclass(frozen=True, eq=False)
-class DrlPolicy:
-    """The trained LSTM encoder and actor, stroking through :func:`deploy`.
+def make_encoder(config: TrainConfig) -> TrajectoryEncoder:
+    """A fresh (untrained) encoder of the run's kind and sizes."""
+    if config.encoder == "physics":
+        return PhysicsEncoder(config.lstm_hidden, config.head_hidden)
+    return TrajectoryEncoder(config.lstm_hidden, config.head_hidden)
+
+
+def fit_config(config: TrainConfig) -> FitConfig:
+    """The trajectory fit of the physics encoder: the ``fit`` policy's settings for the run's
+    group and window (the group's noise and spin range; outliers dropped when streaming)."""
+    group = parse_group(config.group)
+    return FitConfig.for_window(group.spin_range, group.noise_mm, streaming=config.lead is not None)
+
+
+@dataclass(frozen=True)
+class SpinMap:
+    """How the actor's a ∈ [−1, 1]³ becomes the spin the deploy function plans with.
 
     Attributes:
-        encoder: the pre-trained trajectory encoder (eval mode).
+        encoder: ``"paper"``: ω = a · ``spin_bound``; ``"physics"``: ω = ω̂_fit +
+            (``residual_sigmas`` · σ̂_ω + ``residual_floor``) ⊙ a.
+        spin_bound: rad/s (paper).
+        residual_sigmas: posterior standard deviations per unit action (physics).
+        residual_floor: rad/s (physics).
+    """
+
+    encoder: EncoderKind
+    spin_bound: float
+    residual_sigmas: float = 3.0
+    residual_floor: float = 0.0
+
+    @classmethod
+    def of(cls, config: TrainConfig) -> SpinMap:
+        """The run's spin map."""
+        return cls(config.encoder, config.spin_bound, config.residual_sigmas, config.residual_floor)
+
+
+@dataclass(frozen=True)
+class Encoded:
+    """N balls as the agent sees them.
+
+    Attributes:
+        states: (N, state_size) float32, the agent's states.
+        hit: the estimated hit-plane state (``w``: the fit's spin for the physics encoder,
+            zero for the paper's).
+        usable: (N,) bool, the estimate can be stroked (always True for the paper's encoder,
+            which has no notion of a failed estimate).
+        prior: the physics prior (None for the paper's encoder).
+    """
+
+    states: torch.Tensor
+    hit: HitState
+    usable: NDArray[np.bool_]
+    prior: PhysicsPrior | None = None
+
+    def spin(self, action: ArrayLike, spin_map: SpinMap) -> NDArray[np.float64]:
+        """(N, 3) rad/s, the spin of the actor's actions (N, 3) under ``spin_map``."""
+        if self.prior is None:
+            return np.asarray(action, dtype=np.float64) * spin_map.spin_bound
+        return spin_of_action(self.prior, action, spin_map.residual_sigmas, spin_map.residual_floor)
+
+    def action(self, spin: ArrayLike, spin_map: SpinMap) -> NDArray[np.float64]:
+        """(N, 3), the actor's actions that give ``spin`` (N, 3) rad/s: :meth:`spin`'s inverse
+        (outside [−1, 1] for a spin the actor cannot give)."""
+        spin = np.asarray(spin, dtype=np.float64)
+        if self.prior is None:
+            return spin / spin_map.spin_bound
+        half = spin_map.residual_sigmas * self.prior.spin_std + spin_map.residual_floor
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a = (spin - self.prior.hit.w) / half
+        return np.where(half > 0, a, np.where(spin == self.prior.hit.w, 0.0, np.inf))
+
+
+def encode_observations(
+    encoder: TrajectoryEncoder,
+    positions: ArrayLike,
+    obs_dt: float,
+    y_hit: float,
+    *,
+    params: BallParams,
+    fit: FitConfig | None,
+    times: ArrayLike | None = None,
+) -> Encoded:
+    """The agent's view of N balls' frames: what training and :class:`DrlPolicy` both use.
+
+    Args:
+        encoder: a :class:`TrajectoryEncoder` (the paper's: positions → LSTM) or a
+            :class:`PhysicsEncoder` (fit → residuals → LSTM).
+        positions: (N, K, 3) m, the observed frames (NaN rows: dropped or unseen).
+        obs_dt: s, the frame interval.
+        y_hit: m, the hitting plane.
+        params: the ball parameters the fit models (physics encoder).
+        fit: the fit's settings (physics encoder; ignored by the paper's).
+        times: (N, K) s, the frames' stamps of a streaming window (physics encoder).
+
+    Returns:
+        The :class:`Encoded` balls.
+    """
+    if isinstance(encoder, PhysicsEncoder):
+        if fit is None:
+            raise ValueError("the physics encoder needs the fit's settings (fit=...)")
+        prior = physics_prior(positions, obs_dt, y_hit, params, fit, times=times)
+        states, hit = encoder.encode_prior(prior, y_hit)
+        return Encoded(states, hit, prior.usable.copy(), prior)
+    if times is not None:
+        raise ValueError("the paper's encoder reads the first n_points frames, not a stream")
+    states, hit = encoder.encode(normalise_positions(positions, obs_dt), y_hit)
+    return Encoded(states, hit, np.ones(len(hit), dtype=bool))
+
+
+@dataclass(frozen=True, eq=False)
+class DrlPolicy:
+    """The trained encoder and actor, stroking through :func:`deploy`.
+
+    Attributes:
+        encoder: the pre-trained encoder (eval mode): a :class:`TrajectoryEncoder` (the
+            paper's) or a :class:`PhysicsEncoder`.
         actor: the trained actor (eval mode).
-        spin_bound: rad/s, the actor's tanh output times this is its spin.
+        spin_bound: rad/s, the paper encoder's actor spin is its tanh output times this.
         y_hit: m, the hitting plane the encoder was trained for.
         obs_dt: s, the observation interval it was trained for.
-        n_points: observed positions per ball it was trained for.
-        params: the ball parameters the deploy function plans with.
+        n_points: observed positions per ball it was trained for (the paper's window).
+        params: the ball parameters the deploy function (and the physics encoder's fit)
+            plans with.
         planner: the deploy function's planner.
         solver: the inverse racket solver.
+        spin_map: how the actor's output becomes a spin (None: the paper's, ±spin_bound).
+        fit: the physics encoder's trajectory-fit settings (None for the paper's encoder).
+        lead: s, the streaming window's lead it was trained for (None: the paper's window).
     """
 
     encoder: TrajectoryEncoder
@@ -130,12 +255,21 @@ class DrlPolicy:
     planner: PlannerName = "aerodynamic"
     solver: SolverName = "minnorm"
     name: str = "drl"
+    spin_map: SpinMap | None = None
+    fit: FitConfig | None = None
+    lead: float | None = None
 
     def _check(self, request: StrokeRequest) -> None:
-        k = request.positions.shape[1] if request.positions.ndim == 3 else -1
-        if k != self.n_points:
+        if self.lead is None:
+            k = request.positions.shape[1] if request.positions.ndim == 3 else -1
+            if k != self.n_points:
+                raise ValueError(
+                    f"the policy was trained on {self.n_points} positions per ball, got {k}"
+                )
+        elif request.lead is None or not math.isclose(request.lead, self.lead, abs_tol=1e-9):
             raise ValueError(
-                f"the policy was trained on {self.n_points} positions per ball, got {k}"
+                f"the policy was trained on streaming windows ending {self.lead} s before the "
+                f"hit, got a window with lead {request.lead}"
             )
         if not math.isclose(request.obs_dt, self.obs_dt, rel_tol=1e-9):
             raise ValueError(
@@ -146,15 +280,34 @@ class DrlPolicy:
                 f"the policy was trained for y_hit = {self.y_hit} m, got {request.y_hit}"
             )
 
-    def estimate(self, request: StrokeRequest) -> tuple[torch.Tensor, HitState]:
-        """The agent's states (N, 50) and the hitting-plane estimate with the actor's spin."""
+    @property
+    def action_spin(self) -> SpinMap:
+        """How this policy's actions become spins."""
+        return self.spin_map or SpinMap("paper", self.spin_bound)
+
+    def encoded(self, request: StrokeRequest) -> tuple[Encoded, NDArray[np.float64]]:
+        """The balls as the agent sees them, and the actor's actions (N, 3) in [−1, 1]."""
         self._check(request)
-        x = normalise_positions(request.positions, request.obs_dt)
         # One thread: small batches gain nothing from two, and lose much on shared cores.
         with torch_threads(1), torch.no_grad():
-            state, hit = self.encoder.encode(x, self.y_hit)
-            spin = self.actor(state).double().numpy() * self.spin_bound
-        return state, HitState(t=hit.t, p=hit.p, v=hit.v, w=spin)
+            enc = encode_observations(
+                self.encoder,
+                request.positions,
+                request.obs_dt,
+                self.y_hit,
+                params=self.params,
+                fit=self.fit,
+                times=request.times if self.lead is not None else None,
+            )
+            action = self.actor(enc.states).double().numpy()
+        return enc, action
+
+    def estimate(self, request: StrokeRequest) -> tuple[torch.Tensor, HitState]:
+        """The agent's states (N, state_size) and the hitting-plane estimate with the actor's
+        spin."""
+        enc, action = self.encoded(request)
+        spin = enc.spin(action, self.action_spin)
+        return enc.states, HitState(t=enc.hit.t, p=enc.hit.p, v=enc.hit.v, w=spin)
 
     def hit_estimate(self, request: StrokeRequest) -> HitState:
         """The hitting-plane estimate with the actor's spin: what :meth:`decide` deploys (a
@@ -162,18 +315,31 @@ class DrlPolicy:
         return self.estimate(request)[1]
 
     def decide(self, request: StrokeRequest) -> StrokeDecision:
-        """Encode the observations, ask the actor for the spin, deploy (N balls at once)."""
-        _, hit = self.estimate(request)
+        """Encode the observations, ask the actor for the spin, deploy (N balls at once).
+
+        A ball whose physics fit failed (physics encoder) gets an infeasible command, as the
+        ``fit`` policy's does.
+        """
+        return self.deploy_actions(request, *self.encoded(request))
+
+    def deploy_actions(
+        self, request: StrokeRequest, enc: Encoded, action: ArrayLike
+    ) -> StrokeDecision:
+        """The strokes of given actions (N, 3) for encoded balls (:meth:`encoded`): what
+        :meth:`decide` does with the actor's own, and an exploring caller with noisy ones."""
+        spin = enc.spin(action, self.action_spin)
+        hit = HitState(t=enc.hit.t, p=enc.hit.p, v=enc.hit.v, w=spin)
         command = deploy(
             hit,
-            hit.w,
+            spin,
             request.target,
             request.net_height,
             self.params,
             planner=self.planner,
             solver=self.solver,
         )
-        return StrokeDecision(command=command, hit_estimate=hit, spin_estimate=hit.w.copy())
+        command = flag_unusable(command, enc.usable)
+        return StrokeDecision(command=command, hit_estimate=hit, spin_estimate=spin.copy())
 
     @classmethod
     def load(cls, run_dir: str | Path, params: BallParams | None = None) -> DrlPolicy:
@@ -202,8 +368,8 @@ class DrlPolicy:
             params = _run_params(run_dir)
         saved = load_state(policy_path)
         meta = _policy_meta(policy_path, saved)
-        encoder = empty(lambda: TrajectoryEncoder(config.lstm_hidden, config.head_hidden))
-        actor = empty(lambda: Actor(config.lstm_hidden, config.actor_hidden))
+        encoder = empty(lambda: make_encoder(config))
+        actor = empty(lambda: Actor(encoder.state_size, config.actor_hidden))
         for name, module in (("encoder", encoder), ("actor", actor)):
             try:
                 module.load_state_dict(saved[name])
@@ -222,6 +388,9 @@ class DrlPolicy:
             params=params,
             planner=config.planner,
             solver=config.solver,
+            spin_map=SpinMap.of(config),
+            fit=fit_config(config) if config.encoder == "physics" else None,
+            lead=config.lead,
         )
 
 

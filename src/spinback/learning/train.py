@@ -58,18 +58,33 @@ from spinback._util import manifest
 from spinback._util.io import atomic_write_text, check_output_folder, remove_stale_temporaries
 from spinback._util.lock import folder_lock
 from spinback._util.seeds import SeedStream, seed_sequence
+from spinback.control.policies import flag_unusable
 from spinback.env.episode import TaskBatch, TaskConfig, play, sample_tasks
 from spinback.learning.agent import Agent, ReplayBuffer
 from spinback.learning.config import TrainConfig
 from spinback.learning.encoder import (
+    PhysicsEncoder,
     TrajectoryEncoder,
     encoder_errors,
+    hit_errors,
     hit_targets,
     normalise_positions,
     pretrain_encoder,
+    residual_targets,
 )
 from spinback.learning.nets import build, count_parameters, torch_threads
-from spinback.learning.policy import ENCODER_FILE, POLICY_FILE, deploy, load_state, save_state
+from spinback.learning.policy import (
+    ENCODER_FILE,
+    POLICY_FILE,
+    SpinMap,
+    deploy,
+    encode_observations,
+    fit_config,
+    load_state,
+    make_encoder,
+    save_state,
+)
+from spinback.learning.prior import PhysicsPrior, physics_prior
 from spinback.physics import BallParams
 
 __all__ = ["LOG_COLUMNS", "Progress", "TrainResult", "task_config", "train"]
@@ -147,6 +162,7 @@ def task_config(config: TrainConfig) -> TaskConfig:
         n_points=config.n_points,
         drop_prob=config.drop_prob,
         latency=config.latency,
+        lead=config.lead,
     )
 
 
@@ -225,10 +241,7 @@ def _encoder(
 ) -> tuple[TrajectoryEncoder, dict[str, Any]]:
     """The pre-trained encoder: loaded from the run folder, or trained (deterministically)."""
     path, info_path = out_dir / ENCODER_FILE, out_dir / "encoder.json"
-    encoder = build(
-        lambda: TrajectoryEncoder(config.lstm_hidden, config.head_hidden),
-        _torch_generator(streams["encoder_init"]),
-    )
+    encoder = build(lambda: make_encoder(config), _torch_generator(streams["encoder_init"]))
     if path.exists() and info_path.exists():
         saved = load_state(path)
         try:
@@ -242,47 +255,120 @@ def _encoder(
     data_rng = np.random.default_rng(streams["encoder_data"])
     n, n_hold = config.encoder_samples, config.encoder_holdout
     tasks = sample_tasks(n + n_hold, task, data_rng, params)
-    x = normalise_positions(tasks.positions, task.obs_interval)
-    targets = hit_targets(tasks.hit)
-    holdout = tasks.hit.select(np.arange(n, n + n_hold))
-    t_data = time.perf_counter() - start
 
     def report(done: int, total: int) -> None:
         if progress is not None and (done % 50 == 0 or done == total):
             progress("encoder", done, total, {})
 
-    _pin_threads(config)
-    losses = pretrain_encoder(
-        encoder,
-        x[:n],
-        targets[:n],
-        steps=config.encoder_steps,
-        head_steps=config.encoder_head_steps,
-        batch=config.encoder_batch,
-        lr=config.encoder_lr,
-        rng=np.random.default_rng(streams["encoder_batches"]),
-        progress=report,
-        resume=resume,
-        save=lambda state: save_state(ckpt_path, state),
-    )
-    errors = encoder_errors(encoder, x[n:], holdout).to_dict()
-    untrained = build(
-        lambda: TrajectoryEncoder(config.lstm_hidden, config.head_hidden),
-        _torch_generator(streams["encoder_init"]),
-    )
-    untrained.target_mean.copy_(encoder.target_mean)
-    untrained.target_std.copy_(encoder.target_std)
-    info = {
-        "holdout": errors,
-        "holdout_untrained": encoder_errors(untrained, x[n:], holdout).to_dict(),
-        "final_loss": losses[-1] if losses else None,
-        "data_s": t_data,
-        "train_s": time.perf_counter() - start - t_data,
-    }
+    def pretrain(
+        x: np.ndarray, targets: np.ndarray, lengths: np.ndarray | None = None
+    ) -> list[float]:
+        _pin_threads(config)
+        return pretrain_encoder(
+            encoder,
+            x,
+            targets,
+            steps=config.encoder_steps,
+            head_steps=config.encoder_head_steps,
+            batch=config.encoder_batch,
+            lr=config.encoder_lr,
+            rng=np.random.default_rng(streams["encoder_batches"]),
+            progress=report,
+            resume=resume,
+            save=lambda state: save_state(ckpt_path, state),
+            lengths=lengths,
+        )
+
+    if isinstance(encoder, PhysicsEncoder):
+        info = _pretrain_physics(encoder, tasks, n, config, task, params, pretrain)
+    else:
+        x = normalise_positions(tasks.positions, task.obs_interval)
+        holdout = tasks.hit.select(np.arange(n, n + n_hold))
+        t_data = time.perf_counter() - start
+        losses = pretrain(x[:n], hit_targets(tasks.hit)[:n])
+        untrained = build(lambda: make_encoder(config), _torch_generator(streams["encoder_init"]))
+        untrained.target_mean.copy_(encoder.target_mean)
+        untrained.target_std.copy_(encoder.target_std)
+        info = {
+            "holdout": encoder_errors(encoder, x[n:], holdout).to_dict(),
+            "holdout_untrained": encoder_errors(untrained, x[n:], holdout).to_dict(),
+            "final_loss": losses[-1] if losses else None,
+            "data_s": t_data,
+        }
+    info["train_s"] = time.perf_counter() - start - info["data_s"]
     save_state(path, {"encoder": encoder.state_dict()})
     atomic_write_text(info_path, json.dumps(info, indent=2) + "\n")
     ckpt_path.unlink(missing_ok=True)
     return encoder, info
+
+
+def _pretrain_physics(
+    encoder: PhysicsEncoder,
+    tasks: TaskBatch,
+    n: int,
+    config: TrainConfig,
+    task: TaskConfig,
+    params: BallParams,
+    pretrain: Callable[..., list[float]],
+) -> dict[str, Any]:
+    """Fit every ball, learn the fit's error on the first n, gate and score on the rest.
+
+    Only balls whose fit is usable are learned from (a failed fit's "hit state" is wherever
+    its flight ended, and its strokes are flagged infeasible anyway). The gate keeps the
+    head's correction of a component only where it lowers that component's mean absolute
+    error on the held-out balls, which the pre-training never saw.
+    """
+    start = time.perf_counter()
+    prior = physics_prior(
+        tasks.positions,
+        task.obs_interval,
+        tasks.serves.y_hit,
+        params,
+        fit_config(config),
+        times=tasks.times,
+    )
+    targets = residual_targets(prior, tasks.hit)
+    index = np.arange(len(prior))
+    learn = index[(index < n) & prior.usable]
+    held = index[(index >= n) & prior.usable]
+    if learn.size == 0 or held.size == 0:
+        raise ValueError(
+            "the physics encoder has no ball with a usable fit to learn from or to hold out "
+            f"({learn.size} and {held.size}); raise encoder_samples / encoder_holdout"
+        )
+    encoder.set_feature_scale(prior.features[learn])
+    t_data = time.perf_counter() - start
+    losses = pretrain(prior.inputs[learn], targets[learn], prior.lengths[learn])
+
+    held_prior = _select_prior(prior, held)
+    _, predicted = encoder.predicted_error(held_prior)
+    before = np.abs(targets[held]).mean(axis=0)
+    after = np.abs(targets[held] - predicted).mean(axis=0)
+    encoder.residual_gate.copy_(torch.from_numpy((after < before).astype(np.float32)))
+    truth = tasks.hit.select(held)
+    _, corrected = encoder.encode_prior(held_prior, float(tasks.serves.y_hit))
+    return {
+        "holdout": hit_errors(corrected, truth).to_dict(),
+        "holdout_fit": hit_errors(held_prior.hit, truth).to_dict(),
+        "usable_fraction": float(prior.usable.mean()),
+        "residual_gate": dict(
+            zip(("x", "z", "vx", "vy", "vz", "t"), encoder.residual_gate.tolist(), strict=True)
+        ),
+        "final_loss": losses[-1] if losses else None,
+        "data_s": t_data,
+    }
+
+
+def _select_prior(prior: PhysicsPrior, index: np.ndarray) -> PhysicsPrior:
+    """The prior of a subset of balls."""
+    return PhysicsPrior(
+        hit=prior.hit.select(index),
+        spin_std=prior.spin_std[index],
+        usable=prior.usable[index],
+        inputs=prior.inputs[index],
+        lengths=prior.lengths[index],
+        features=prior.features[index],
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -346,26 +432,33 @@ def _play_batch(
 ) -> tuple[torch.Tensor, np.ndarray, np.ndarray, np.ndarray]:
     """Simulate n episodes: sample, encode, explore, deploy, play."""
     tasks: TaskBatch = sample_tasks(n, task, rng_episodes, params)
-    x = normalise_positions(tasks.positions, task.obs_interval)
     _pin_threads(config)
-    states, hit = encoder.encode(x, tasks.serves.y_hit)
+    encoded = encode_observations(
+        encoder,
+        tasks.positions,
+        task.obs_interval,
+        tasks.serves.y_hit,
+        params=params,
+        fit=fit_config(config) if config.encoder == "physics" else None,
+        times=tasks.times,
+    )
     actions = agent.explore(
-        states,
+        encoded.states,
         _noise(config, state.episodes),
         rng_explore,
         uniform=state.episodes < config.warmup_episodes,
     )
     command = deploy(
-        hit,
-        actions * config.spin_bound,
+        encoded.hit,
+        encoded.spin(actions, SpinMap.of(config)),
         tasks.target,
         tasks.net_height,
         params,
         planner=config.planner,
         solver=config.solver,
     )
-    result = play(tasks, command, params)
-    return states, actions, result.reward, result.outcome.success
+    result = play(tasks, flag_unusable(command, encoded.usable), params)
+    return encoded.states, actions, result.reward, result.outcome.success
 
 
 def train(

@@ -1,0 +1,192 @@
+"""The physics prior of the physics-informed learner: the trajectory fit of each ball.
+
+The paper's encoder learns the ball's flight from 40,000 examples and still misses the hitting
+point by centimetres without noise; the actor's "relative spin" then absorbs that miss instead
+of estimating spin. The physics-informed learner starts from what the physics already knows:
+the MAP trajectory fit of :mod:`spinback.control.estimate` (the ``fit`` policy's estimator),
+flown through the bounce to the hitting plane, with its linearised posterior covariance. The
+learner then only has to learn what the fit gets wrong:
+
+* the LSTM reads the fit's per-frame residuals (observed − fitted position, in units of the
+  noise), the frames' validity and their times, and its head predicts the hit state's error
+  (:func:`residual_targets`);
+* the actor's spin is the fit's spin plus a correction bounded by a few posterior standard
+  deviations (:func:`spin_of_action`), so that it can refine the estimate where the data allow
+  and cannot wander where they do not.
+
+:func:`physics_prior` computes everything the learner needs from the frames; nothing here
+reads the truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from spinback.control.estimate import FitConfig, estimate_hit_state, positions_at
+from spinback.control.types import HitState
+from spinback.physics import BallParams, Table
+
+__all__ = [
+    "FEATURE_NAMES",
+    "INPUT_CHANNELS",
+    "PhysicsPrior",
+    "physics_prior",
+    "spin_of_action",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: The per-ball features the agent's state carries beside the LSTM's: the fit's hit-plane
+#: state (m, m/s, s), its spin (rad/s), the log of its spin uncertainty (log rad/s) and
+#: whether the fit is usable (0/1).
+FEATURE_NAMES = (
+    "x",
+    "z",
+    "vx",
+    "vy",
+    "vz",
+    "t",
+    "wx",
+    "wy",
+    "wz",
+    "log_sigma_wx",
+    "log_sigma_wy",
+    "log_sigma_wz",
+    "usable",
+)
+#: Channels per frame of the LSTM's input: residual x, y, z (units of the noise σ), the
+#: frame's validity (0/1) and its time since the first frame (units of 0.5 s).
+INPUT_CHANNELS = 5
+
+_RESIDUAL_CLIP = 10.0  # σ: a residual beyond this is an outlier; its size carries no more
+_TIME_SCALE = 0.5  # s
+_SIGMA_FLOOR = 1e-3  # rad/s: the log of a spin uncertainty below this carries no information
+
+
+@dataclass(frozen=True)
+class PhysicsPrior:
+    """The trajectory fit of N balls, as the physics-informed learner uses it.
+
+    Attributes:
+        hit: the fit's hitting-plane state (t s since the first frame, p m, v m/s, ω rad/s
+            after the bounce).
+        spin_std: (N, 3) rad/s, the one-sigma uncertainty of the hit spin (the fit's
+            linearised posterior, propagated through the bounce).
+        usable: (N,) bool, the fit converged and its flight reaches the hitting plane.
+        inputs: (N, K, :data:`INPUT_CHANNELS`) float32, the LSTM's input per frame.
+        lengths: (N,) int, frames up to the last valid one (the LSTM reads these).
+        features: (N, len(:data:`FEATURE_NAMES`)), the raw features (unstandardised).
+    """
+
+    hit: HitState
+    spin_std: FloatArray
+    usable: NDArray[np.bool_]
+    inputs: NDArray[np.float32]
+    lengths: NDArray[np.int64]
+    features: FloatArray
+
+    def __len__(self) -> int:
+        return int(self.usable.shape[0])
+
+
+def physics_prior(
+    positions: ArrayLike,
+    obs_dt: float,
+    y_hit: float,
+    params: BallParams,
+    fit: FitConfig,
+    *,
+    times: ArrayLike | None = None,
+) -> PhysicsPrior:
+    """Fit every ball's frames and describe the fit for the learner.
+
+    Args:
+        positions: (N, K, 3) m, observed positions (NaN rows: dropped or not yet seen).
+        obs_dt: s, the frame interval (the stamps when ``times`` is None: k·obs_dt).
+        y_hit: m, the hitting plane.
+        params: the ball parameters the fit models.
+        fit: the fit's settings (the group's noise and spin range).
+        times: (N, K) s, each frame's stamp (NaN past a ball's last frame), or None.
+
+    Returns:
+        The :class:`PhysicsPrior`.
+
+    Raises:
+        ValueError: bad positions, obs_dt, y_hit or times (from the fit).
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    hit, result = estimate_hit_state(pos, obs_dt, y_hit, params, fit, times=times)
+    n, k = pos.shape[:2]
+    stamps = (
+        np.broadcast_to(np.arange(k) * float(obs_dt), (n, k))
+        if times is None
+        else np.asarray(times, dtype=np.float64)
+    )
+    valid = np.isfinite(pos).all(axis=2) & np.isfinite(stamps)
+    safe_times = np.where(np.isfinite(stamps), stamps, 0.0)
+    model = positions_at(
+        result.p0,
+        result.v0,
+        result.w0,
+        np.maximum(safe_times, 0.0),
+        params,
+        dt=float(obs_dt) / fit.substeps,
+        table=Table().without_net(),
+    )
+    sigma = fit.position_sigma
+    residual = np.where(valid[..., None], (pos - model) / sigma, 0.0)
+    residual = np.nan_to_num(np.clip(residual, -_RESIDUAL_CLIP, _RESIDUAL_CLIP))
+    inputs = np.concatenate(
+        [residual, valid[..., None], np.where(valid, safe_times, 0.0)[..., None] / _TIME_SCALE],
+        axis=2,
+    ).astype(np.float32)
+    lengths = np.where(valid.any(axis=1), k - np.argmax(valid[:, ::-1], axis=1), 1)
+    hit_std = result.hit_std
+    spin_std = np.zeros((n, 3)) if hit_std is None else hit_std[:, 7:10]
+    usable = result.ok
+    features = np.column_stack(
+        [
+            hit.p[:, 0],
+            hit.p[:, 2],
+            hit.v,
+            hit.t,
+            hit.w,
+            np.log(np.maximum(spin_std, _SIGMA_FLOOR)),
+            usable.astype(np.float64),
+        ]
+    )
+    features = np.where(np.isfinite(features), features, 0.0)
+    return PhysicsPrior(
+        hit=hit,
+        spin_std=spin_std,
+        usable=usable,
+        inputs=inputs,
+        lengths=lengths.astype(np.int64),
+        features=features,
+    )
+
+
+def spin_of_action(
+    prior: PhysicsPrior, action: ArrayLike, sigmas: float, floor: float = 0.0
+) -> FloatArray:
+    """The actor's spin: the fit's hit spin plus a bounded correction.
+
+    ω = ω̂ + (sigmas · σ̂_ω + floor) ⊙ a, per axis, for the actor's a ∈ [−1, 1]³: the actor
+    moves the spin within ``sigmas`` posterior standard deviations of the fit's (plus
+    ``floor`` rad/s, a systematic correction the posterior does not know of, such as the
+    parabolic planner's missing drag).
+
+    Args:
+        prior: the fit of N balls.
+        action: (N, 3), the actor's output in [−1, 1].
+        sigmas: how many standard deviations a = ±1 moves the spin.
+        floor: rad/s, the least half-width of the correction.
+
+    Returns:
+        (N, 3) rad/s.
+    """
+    a = np.asarray(action, dtype=np.float64)
+    return prior.hit.w + (sigmas * prior.spin_std + floor) * a
