@@ -11,7 +11,13 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from spinback.cli._common import check_run_folder, console, load_params, read_json_object
 
 #: The options' values when neither the option nor the --config file gives one.
-_DEFAULTS: dict[str, Any] = {"group": "100-0-0-0", "episodes": 50_000, "seed": 0}
+_DEFAULTS: dict[str, Any] = {
+    "group": "100-0-0-0",
+    "episodes": 50_000,
+    "seed": 0,
+    "encoder": "physics",
+    "lead": None,
+}
 
 
 def _resolved(options: dict[str, Any], base: dict[str, Any], config: Path | None) -> dict[str, Any]:
@@ -54,17 +60,42 @@ def main(
         Path | None,
         typer.Option(help="TrainConfig JSON of further hyperparameters (any subset of fields)."),
     ] = None,
+    encoder: Annotated[
+        str | None,
+        typer.Option(
+            help="physics (the fit's estimate, learned corrections) or paper (the paper's LSTM, "
+            "with the sizes it was tuned with) [default: the config's, or physics]."
+        ),
+    ] = None,
+    lead: Annotated[
+        float | None,
+        typer.Option(
+            min=0.0,
+            max=2.0,
+            help="Streaming window: every frame until LEAD s before the hit (physics encoder) "
+            "[default: the config's, or the paper's 20 frames].",
+        ),
+    ] = None,
 ) -> None:
     """Train the DRL policy of one group; evaluate it with `evaluate --policy drl --checkpoint`."""
-    from spinback.learning.config import TrainConfig  # torch stays out of `spinback --help`
+    # torch stays out of `spinback --help`
+    from spinback.learning.config import PAPER_SETTINGS, TrainConfig
     from spinback.learning.train import train
 
     check_run_folder(out)
     ball = load_params(params)
     try:
         base: dict[str, Any] = read_json_object(config) if config is not None else {}
-        options = {"group": group, "episodes": episodes, "seed": seed}
-        cfg = TrainConfig.from_dict({**base, **_resolved(options, base, config)})
+        options = {
+            "group": group,
+            "episodes": episodes,
+            "seed": seed,
+            "encoder": encoder,
+            "lead": lead,
+        }
+        resolved = _resolved(options, base, config)
+        preset = PAPER_SETTINGS if resolved["encoder"] == "paper" else {}
+        cfg = TrainConfig.from_dict({**preset, **base, **resolved})
     except (OSError, ValueError) as exc:
         raise typer.BadParameter(str(exc)) from exc
 

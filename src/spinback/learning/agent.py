@@ -154,13 +154,16 @@ class Agent:
                 last.bias.zero_()
         self.critic1 = build(lambda: Critic(state_size, config.critic_hidden), generator)
         self.critic2 = build(lambda: Critic(state_size, config.critic_hidden), generator)
+        # Fused Adam: one kernel per step instead of one per tensor (a quarter less time per
+        # update of these small networks, benchmarks/bench_learning.py).
         self.actor_optimizer = torch.optim.Adam(
-            self.actor.parameters(), lr=config.lr, betas=config.betas
+            self.actor.parameters(), lr=config.lr, betas=config.betas, fused=True
         )
         self.critic_optimizer = torch.optim.Adam(
             [*self.critic1.parameters(), *self.critic2.parameters()],
             lr=config.lr,
             betas=config.betas,
+            fused=True,
         )
         self.updates = 0  # critic steps taken (the actor steps on every policy_delay-th)
 

@@ -408,7 +408,7 @@ def pretrain_encoder(
         nonlocal last_save
         if n_steps == 0 or phase < start_phase:
             return
-        opt = torch.optim.Adam(params, lr=lr)
+        opt = torch.optim.Adam(params, lr=lr, fused=True)
         sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=n_steps)
         first = 0
         if resume is not None and phase == start_phase and start_step > 0:
