@@ -327,6 +327,15 @@ def _policy_list(names: Sequence[str]) -> str:
     return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
 
 
+#: What each DRL encoder is, for the set-up paragraph (the TrainConfig.encoder values).
+_ENCODER_MEANING = {
+    "physics": 'physics-informed encoder (encoder = "physics": the trajectory fit\'s estimate, '
+    "an LSTM over its residuals, the actor correcting the fit's spin within its uncertainty)",
+    "paper": "paper's encoder (encoder = \"paper\": the LSTM over the raw positions, the actor's "
+    "spin within ±spin_bound_factor × W)",
+}
+
+
 def _setup_paragraph(setups: Mapping[str, Any]) -> str:
     """What differs between the two set-ups, read off their planners and solvers."""
     parts = []
@@ -342,9 +351,11 @@ def _setup_paragraph(setups: Mapping[str, Any]) -> str:
             for planner, ps in by_planner.items()
         )
         solvers = sorted(set(info["solvers"].values()))
+        encoder = info.get("drl_encoder")
+        encoder_text = f" and the {_ENCODER_MEANING.get(encoder, encoder)}" if encoder else ""
         parts.append(
             f"In {title}, {plans}; its DRL policy is trained with planner = "
-            f'"{info["drl_train_planner"]}", and every racket is solved by the '
+            f'"{info["drl_train_planner"]}"{encoder_text}, and every racket is solved by the '
             f"{_policy_list(solvers)} inverse solver."
         )
     planners = sorted({p for info in setups.values() for p in info["planners"].values()})

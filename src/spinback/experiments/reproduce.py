@@ -65,7 +65,7 @@ __all__ = [
 #: Policies evaluated per group, in report order.
 POLICIES = ("drl", "traditional", "fit", "oracle")
 #: Policies of the streaming section (every frame until the decision), in report order.
-STREAM_POLICIES = ("stream-fit", "oracle")
+STREAM_POLICIES = ("drl", "stream-fit", "oracle")
 #: The two set-ups: spinback's (each policy's own planner) and the paper's.
 SETUPS = ("spinback", "paper")
 #: The planner every policy deploys with in the paper's set-up (its racket-motion module).
@@ -81,22 +81,26 @@ Progress = Callable[[str, str, int, int], None]
 
 
 def paper_setup_train_config(base: TrainConfig) -> TrainConfig:
-    """The training configuration of the paper's set-up, made from spinback's.
+    """The training configuration of the paper's set-up, made from the paper variant's.
 
-    The one place that says what the paper's set-up changes in training: the deploy
-    function's planner is the paper's drag-free parabola (so the actor's "relative spin" is
-    whatever spin makes that plan land, as in the paper). Everything else (seed, episodes,
-    the network, the solver) is ``base``'s.
+    The one place that says what the paper's set-up changes in training: the paper's encoder
+    (``encoder="paper"``: the LSTM over the raw positions) and the deploy function's planner,
+    the paper's drag-free parabola (so the actor's "relative spin" is whatever spin makes that
+    plan land, as in the paper). Everything else (seed, episodes, the network, the solver) is
+    ``base``'s.
 
     Args:
-        base: spinback's training configuration of one group and seed.
+        base: the paper variant's training configuration of one group and seed
+            (:meth:`StudyConfig.train_config` with ``encoder="paper"``).
 
     Returns:
-        The same configuration with ``planner="parabolic"``.
+        The same configuration with ``encoder="paper"`` and ``planner="parabolic"``.
     """
     from spinback.learning.config import TrainConfig  # torch is imported only here
 
-    return TrainConfig.from_dict({**base.to_dict(), "planner": PAPER_SETUP_PLANNER})
+    return TrainConfig.from_dict(
+        {**base.to_dict(), "encoder": "paper", "planner": PAPER_SETUP_PLANNER}
+    )
 
 
 @dataclass(frozen=True)
@@ -182,17 +186,27 @@ class StudyConfig:
         """The study's seeds, in order: ``seeds``, or ``(seed,)``."""
         return self.seeds or (self.seed,)
 
-    def train_config(self, group: str, seed: int | None = None) -> TrainConfig:
-        """The training configuration of one group (spinback's set-up) for ``seed`` (None: the
-        first seed).
+    def train_config(
+        self,
+        group: str,
+        seed: int | None = None,
+        *,
+        encoder: str = "physics",
+        lead: float | None = None,
+    ) -> TrainConfig:
+        """The training configuration of one group for ``seed`` (None: the first seed).
 
-        A study shorter than the paper's 50,000 episodes is a quick look: the encoder
-        pre-training and the agent's warm-up shrink in proportion (fraction
-        episodes / 50,000, with floors), unless ``train_overrides`` sets them.
+        ``encoder="physics"`` is spinback's learner (its defaults, ``TrainConfig()``),
+        ``"paper"`` the paper's variant with its own sizes (``TrainConfig.paper()``); ``lead``
+        a streaming window (the streaming section's learner). A study shorter than the paper's
+        50,000 episodes is a quick look: the encoder pre-training and the agent's warm-up
+        shrink in proportion (fraction episodes / 50,000, with floors), unless
+        ``train_overrides`` sets them.
         """
-        from spinback.learning.config import TrainConfig  # torch is imported only here
+        from spinback.learning.config import PAPER_SETTINGS, TrainConfig  # torch: only here
 
-        default = TrainConfig()
+        preset = dict(PAPER_SETTINGS) if encoder == "paper" else {"encoder": encoder}
+        default = TrainConfig.from_dict(preset)
         scale = min(1.0, self.episodes / default.episodes)
         scaled = {
             "encoder_samples": max(2_000, round(default.encoder_samples * scale)),
@@ -203,11 +217,13 @@ class StudyConfig:
         }
         return TrainConfig.from_dict(
             {
+                **preset,
                 **(scaled if scale < 1.0 else {}),
                 **self.train_overrides,
                 "group": group,
                 "episodes": self.episodes,
                 "seed": self.seed if seed is None else seed,
+                **({} if lead is None else {"lead": lead}),
             }
         )
 
@@ -349,7 +365,7 @@ def _study_group(
             group_dir / "paper",
             group,
             seed,
-            paper_setup_train_config(base),
+            paper_setup_train_config(config.train_config(group, seed, encoder="paper")),
             config,
             params,
             progress,
@@ -373,10 +389,15 @@ def _study_stream(
         }
         return json.loads(done.read_text())["results"], errors
     group_dir.mkdir(parents=True, exist_ok=True)
+    from spinback.learning.train import train  # torch is imported only here
+
+    # The streaming learner: the physics encoder on the same window as stream-fit.
+    run_dir = group_dir / "stream" / "train"
+    train(config.train_config(group, config.seed, lead=config.stream_lead), run_dir, params=params)
     results, errors = [], {}
     for name in STREAM_POLICIES:
         evaluation = evaluate_policy(
-            make_policy(name, group, params),
+            make_policy(name, group, params, checkpoint=run_dir if name == "drl" else None),
             group,
             episodes=config.test_episodes,
             seed=config.seed,
@@ -479,8 +500,9 @@ def _setups(
     first = parts[config.seed][config.groups[0]]
     default_solver = inspect.signature(plan_stroke).parameters["solver"].default
     base = config.train_config(config.groups[0])
+    paper = paper_setup_train_config(config.train_config(config.groups[0], encoder="paper"))
     out: dict[str, Any] = {}
-    for setup, train_config in (("spinback", base), ("paper", paper_setup_train_config(base))):
+    for setup, train_config in (("spinback", base), ("paper", paper)):
         if setup not in first:
             continue
         solvers = {p: default_solver for p in POLICIES}
@@ -489,6 +511,7 @@ def _setups(
             "planners": dict(first[setup].planners),
             "solvers": solvers,
             "drl_train_planner": train_config.planner,
+            "drl_encoder": train_config.encoder,
         }
     return out
 

@@ -119,7 +119,8 @@ class TrainConfig:
     """s, interval between the observed positions (the paper's 8 ms; 0.005 for a 200 Hz
     camera). The trained policy accepts only observations at this interval."""
     n_points: int = 20
-    """Observed positions per ball (the paper: 20)."""
+    """Observed positions per ball (the paper: 20); with a streaming window (``lead``) the
+    physics encoder's LSTM reads each ball's last ``n_points`` frames (the fit reads all)."""
     drop_prob: float = 0.0
     """Probability that a camera frame is dropped (a NaN row) during training."""
     latency: float = 0.0
@@ -139,7 +140,7 @@ class TrainConfig:
     lead: float | None = None
     """s, None for the paper's window (the first ``n_points`` frames); a number for the
     streaming window: every frame until ``lead`` before the ball reaches the hitting plane
-    (``n_points`` is then unused; only ``encoder="physics"`` reads such windows)."""
+    (only ``encoder="physics"`` reads such windows)."""
 
     # ---------------------------------------------------------------- encoder ----------------
     encoder: EncoderKind = "physics"

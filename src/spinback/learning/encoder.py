@@ -222,13 +222,21 @@ class PhysicsEncoder(TrajectoryEncoder):
     (:data:`~spinback.learning.prior.FEATURE_NAMES`), so the actor sees what the fit found
     and how sure it is.
 
+    ``frames``: the LSTM reads each ball's last this many frames (the paper's window: all 20;
+    a streaming window's earlier frames are summarised by the fit).
+
     Buffers (set by the pre-training): ``feature_mean`` / ``feature_std`` standardise the
     features; ``residual_gate`` (6,) is 1 where the head's correction lowered the held-out
     error of that component and 0 where the fit's own value is kept.
     """
 
-    def __init__(self, hidden: int = 50, head_hidden: tuple[int, ...] = (64, 64)) -> None:
+    def __init__(
+        self, hidden: int = 50, head_hidden: tuple[int, ...] = (64, 64), frames: int = 20
+    ) -> None:
         super().__init__(hidden, head_hidden, outputs=len(_TARGETS), inputs=INPUT_CHANNELS)
+        if frames < 1:
+            raise ValueError(f"frames must be positive, got {frames!r}")
+        self.frames = int(frames)
         n_features = len(FEATURE_NAMES)
         self.register_buffer("feature_mean", torch.zeros(n_features))
         self.register_buffer("feature_std", torch.ones(n_features))

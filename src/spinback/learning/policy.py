@@ -117,7 +117,7 @@ def deploy(
 def make_encoder(config: TrainConfig) -> TrajectoryEncoder:
     """A fresh (untrained) encoder of the run's kind and sizes."""
     if config.encoder == "physics":
-        return PhysicsEncoder(config.lstm_hidden, config.head_hidden)
+        return PhysicsEncoder(config.lstm_hidden, config.head_hidden, frames=config.n_points)
     return TrajectoryEncoder(config.lstm_hidden, config.head_hidden)
 
 
@@ -215,7 +215,9 @@ def encode_observations(
     if isinstance(encoder, PhysicsEncoder):
         if fit is None:
             raise ValueError("the physics encoder needs the fit's settings (fit=...)")
-        prior = physics_prior(positions, obs_dt, y_hit, params, fit, times=times)
+        prior = physics_prior(
+            positions, obs_dt, y_hit, params, fit, times=times, frames=encoder.frames
+        )
         states, hit = encoder.encode_prior(prior, y_hit)
         return Encoded(states, hit, prior.usable.copy(), prior)
     if times is not None:

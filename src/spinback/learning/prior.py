@@ -100,6 +100,7 @@ def physics_prior(
     fit: FitConfig,
     *,
     times: ArrayLike | None = None,
+    frames: int | None = None,
 ) -> PhysicsPrior:
     """Fit every ball's frames and describe the fit for the learner.
 
@@ -110,6 +111,10 @@ def physics_prior(
         params: the ball parameters the fit models.
         fit: the fit's settings (the group's noise and spin range).
         times: (N, K) s, each frame's stamp (NaN past a ball's last frame), or None.
+        frames: keep only each ball's last ``frames`` frames in the LSTM's input (a long
+            streaming window: the fit has summarised the rest), right-aligned so that every
+            ball's input ends with its last frame (shorter balls are padded in front with
+            invalid frames); None keeps all K.
 
     Returns:
         The :class:`PhysicsPrior`.
@@ -144,6 +149,8 @@ def physics_prior(
         axis=2,
     ).astype(np.float32)
     lengths = np.where(valid.any(axis=1), k - np.argmax(valid[:, ::-1], axis=1), 1)
+    if frames is not None:
+        inputs, lengths = _last_frames(inputs, lengths, frames)
     hit_std = result.hit_std
     spin_std = np.zeros((n, 3)) if hit_std is None else hit_std[:, 7:10]
     usable = result.ok
@@ -190,3 +197,15 @@ def spin_of_action(
     """
     a = np.asarray(action, dtype=np.float64)
     return prior.hit.w + (sigmas * prior.spin_std + floor) * a
+
+
+def _last_frames(
+    inputs: NDArray[np.float32], lengths: NDArray[np.int64], frames: int
+) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+    """Each ball's last ``frames`` input frames, right-aligned; zeros (invalid) in front."""
+    n = inputs.shape[0]
+    idx = lengths[:, None] - frames + np.arange(frames)[None, :]
+    present = idx >= 0
+    out = inputs[np.arange(n)[:, None], np.maximum(idx, 0)]
+    out[~present] = 0.0
+    return out, np.full(n, frames, dtype=np.int64)

@@ -326,6 +326,7 @@ def _pretrain_physics(
         params,
         fit_config(config),
         times=tasks.times,
+        frames=encoder.frames,
     )
     targets = residual_targets(prior, tasks.hit)
     index = np.arange(len(prior))
