@@ -160,7 +160,7 @@ def test_streaming_section_is_the_results(study) -> None:
     data = json.loads((run_dir / "results.json").read_text())
     stream = data["streaming"]
     assert {(r["group"], r["policy"]) for r in stream} == {
-        (g, p) for g in ("100-0-0-0", "300-1-1-3") for p in ("stream-fit", "oracle")
+        (g, p) for g in ("100-0-0-0", "300-1-1-3") for p in ("drl", "stream-fit", "oracle")
     }
     assert all(r["lead_s"] == 0.15 and r["episodes"] == 60 for r in stream)
     tables = _tables((run_dir / "report.md").read_text())
@@ -186,7 +186,7 @@ def test_second_run_does_not_retrain(study) -> None:
     assert {p.relative_to(run_dir).parts[:4] for p in before} == {
         ("seed-0", "groups", g, part)
         for g in ("100-0-0-0", "300-1-1-3")
-        for part in ("train", "paper")
+        for part in ("train", "paper", "stream")
     }
 
 
