@@ -17,12 +17,17 @@ from spinback.cli._common import (
     results_table,
 )
 from spinback.experiments.realworld import RealWorldStudyConfig, run_realworld
+from spinback.reality import RealWorld
+from spinback.reality.world_file import DEFAULT_WORLD, load_world
 
 
 def main(
     out: Annotated[Path, typer.Option(help="Study folder.")] = Path("runs/realworld"),
     strokes: Annotated[
-        int, typer.Option(min=1, help="Real strokes of fine-training (the paper: 292).")
+        int,
+        typer.Option(
+            min=1, help="Real strokes of fine-training (the paper tested on 292 strokes)."
+        ),
     ] = 292,
     seed: Annotated[int, typer.Option(min=0, help="Run seed.")] = 0,
     checkpoint: Annotated[
@@ -33,6 +38,16 @@ def main(
         int, typer.Option(min=1, help="Strokes per fine-tuning round (learning-curve step).")
     ] = 50,
     test_strokes: Annotated[int, typer.Option(min=1, help="Test strokes per policy.")] = 500,
+    validation_strokes: Annotated[
+        int,
+        typer.Option(min=1, help="Validation strokes (the final round is chosen on these)."),
+    ] = 200,
+    world: Annotated[
+        Path | None,
+        typer.Option(
+            help="World JSON of the stand-in world (default: the shipped model-error world)."
+        ),
+    ] = None,
     group: Annotated[
         str, typer.Option(help="Simulation group of the pre-training, W-nx-ny-nz.")
     ] = "100-2-2-2",
@@ -68,6 +83,7 @@ def main(
             strokes=strokes,
             stroke_batch=stroke_batch,
             test_strokes=test_strokes,
+            validation_strokes=validation_strokes,
             seed=seed,
             group=group,
             episodes=episodes,
@@ -77,6 +93,11 @@ def main(
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from exc
     ball = None if params is None else load_params(params)  # None: the study calibrates
+    world_file = DEFAULT_WORLD if world is None else world
+    try:
+        the_world = RealWorld(load_world(world_file))
+    except (OSError, ValueError) as exc:
+        raise typer.BadParameter(str(exc), param_hint="--world") from exc
     command = command_line("realworld")
     with progress_bar() as bar:
         tasks: dict[str, int] = {}
@@ -94,16 +115,27 @@ def main(
 
         try:
             payload = run_realworld(
-                out, config, checkpoint=checkpoint, params=ball, command=command, progress=progress
+                out,
+                config,
+                checkpoint=checkpoint,
+                params=ball,
+                world=the_world,
+                world_file=world_file,
+                command=command,
+                progress=progress,
             )
         except ValueError as exc:
             raise typer.BadParameter(str(exc)) from exc
     console.print(results_table(payload["results"], title="spinback realworld: test strokes"))
-    curve = " → ".join(f"{c['strokes']}: {100 * c['eta']:.1f} %" for c in payload["learning_curve"])
-    console.print(f"learning curve (real strokes: test η): {curve}")
+    curve = " → ".join(
+        f"{c['strokes']}: {100 * c['validation_eta']:.1f} / {100 * c['eta']:.1f} %"
+        for c in payload["learning_curve"]
+    )
+    console.print(f"learning curve (strokes: validation / test η): {curve}")
     target = payload["run"]["target"]
     console.print(
-        f"target η ≥ {100 * target['eta']:.0f} % within {target['strokes']} strokes: "
+        f"target: final test η ≥ {100 * target['eta']:.0f} % within {target['strokes']} "
+        f"strokes, significantly above drl-sim and above fit: "
         f"{'met' if target['met'] else 'not met'}"
     )
     console.print(f"report: {out / 'report.md'}   results: {out / 'results.json'}")

@@ -54,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from spinback._util.checks import check_integers
+from spinback._util.checks import check_integers, from_fields
 from spinback._util.io import atomic_write_text, check_output_folder, remove_stale_temporaries
 from spinback._util.lock import folder_lock
 from spinback._util.seeds import SeedStream, seed_sequence
@@ -73,13 +73,16 @@ from spinback.experiments.realworld_report import (
     fine_tuning_target,
     realworld_report,
 )
+from spinback.experiments.realworld_stats import paired_comparison, wilson_interval
 from spinback.experiments.run_info import (
     check_study_settings,
     machine_description,
     software_versions,
 )
 from spinback.physics import BallParams
-from spinback.reality.world import RealResult, RealWorld
+from spinback.reality.robot import CameraConfig
+from spinback.reality.world import RealityConfig, RealResult, RealWorld
+from spinback.reality.world_file import default_world, world_to_dict
 
 __all__ = [
     "CALIBRATED",
@@ -87,6 +90,8 @@ __all__ = [
     "POLICIES",
     "TARGET_ETA",
     "TARGET_STROKES",
+    "TUNED_ON",
+    "LabCamera",
     "RealWorldStudyConfig",
     "best_fine_tuned_round",
     "calibrate_world",
@@ -95,8 +100,16 @@ __all__ = [
     "fine_tuning_target",
     "realworld_report",
     "run_realworld",
+    "within_fraction",
     "world_test_rng",
+    "world_validation_rng",
 ]
+
+#: Where the fine-tuning defaults were chosen: not the reported world and seeds.
+TUNED_ON = (
+    "FinetuneConfig's defaults, set while developing the fine-tuning in the coefficients-only "
+    "world (RealityConfig's defaults)"
+)
 
 #: Group name written into the results objects of the stand-in world.
 WORLD_GROUP = "realworld"
@@ -123,13 +136,56 @@ def __getattr__(name: str) -> Any:
 
 
 @dataclass(frozen=True)
+class LabCamera:
+    """What the lab knows of its camera: the settings it chose and the maker's data sheet.
+
+    The pre-training's observation window, the calibration's frame weights and the trajectory
+    fit's noise come from here, never from the world: the world's camera (its true noise,
+    drops, latency and extrinsics) is what the lab does not see.
+
+    Attributes:
+        rate_hz: frame rate, Hz.
+        n_points: frames the policy is given per serve.
+        noise_mm: (x, y, z) mm, the stated half-widths of the position noise.
+        drop_prob: the stated share of lost frames.
+        latency: s, the stated delay of the first frame.
+    """
+
+    rate_hz: float = 200.0
+    n_points: int = 20
+    noise_mm: tuple[float, float, float] = (2.0, 2.0, 2.0)
+    drop_prob: float = 0.05
+    latency: float = 0.010
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "noise_mm", tuple(self.noise_mm))
+        # The world's camera checks the same ranges (an integer frame count, drops below 1).
+        CameraConfig(
+            rate_hz=self.rate_hz,
+            n_points=self.n_points,
+            noise_mm=self.noise_mm,
+            drop_prob=self.drop_prob,
+            latency=self.latency,
+        )
+
+    @property
+    def interval(self) -> float:
+        """s, time between frames."""
+        return 1.0 / self.rate_hz
+
+
+@dataclass(frozen=True)
 class RealWorldStudyConfig:
     """Settings of one real-world study.
 
     Attributes:
-        strokes: the real-stroke budget of fine-training (the paper: 292 DRL strokes).
+        strokes: the real-stroke budget of fine-training (the paper tested its DRL policy on
+            292 strokes, §V-B; it does not say how many it fine-tuned on).
         stroke_batch: strokes per round of the online loop (a point of the learning curve).
-        test_strokes: seeded test strokes per policy (never used for fine-training).
+        test_strokes: seeded test strokes per policy (never used for fine-training or to
+            choose anything).
+        validation_strokes: seeded validation strokes (a third set): the round of the final
+            policy is chosen on these alone.
         seed: the run seed (pre-training, fine-tuning strokes and test strokes derive from it).
         group: the simulation group of the pre-training, ``W-nx-ny-nz`` (serve spin range and
             camera noise; the default matches the world's camera, ±2 mm per axis, and covers
@@ -141,20 +197,32 @@ class RealWorldStudyConfig:
             pre-training (``group``, ``episodes``, ``seed`` and ``target_mode`` come from the
             study).
         finetune: :class:`~spinback.learning.finetune.FinetuneConfig` fields.
+        lab: what the lab knows of its camera (:class:`LabCamera`).
+        tuned_on: where the fine-tuning settings were chosen (written into the report; a
+            world or seed other than the reported one).
     """
 
     strokes: int = 292
     stroke_batch: int = 50
     test_strokes: int = 500
+    validation_strokes: int = 200
     seed: int = 0
     group: str = "100-2-2-2"
     episodes: int = 50_000
     calibration_serves: int = 100
     train_overrides: Mapping[str, Any] = field(default_factory=dict)
     finetune: Mapping[str, Any] = field(default_factory=dict)
+    lab: LabCamera = field(default_factory=LabCamera)
+    tuned_on: str = TUNED_ON
 
     def __post_init__(self) -> None:
-        check_integers(self, ("strokes", "stroke_batch", "test_strokes", "episodes"))
+        check_integers(
+            self, ("strokes", "stroke_batch", "test_strokes", "validation_strokes", "episodes")
+        )
+        if isinstance(self.lab, Mapping):
+            object.__setattr__(self, "lab", from_fields(LabCamera, dict(self.lab)))
+        if not isinstance(self.lab, LabCamera):
+            raise ValueError(f"RealWorldStudyConfig.lab must be a LabCamera, got {self.lab!r}")
         check_integers(self, ("seed", "calibration_serves"), minimum=0)
         object.__setattr__(self, "group", parse_group(self.group).name)
         fixed = sorted({"group", "episodes", "seed", "target_mode"} & set(self.train_overrides))
@@ -168,20 +236,18 @@ class RealWorldStudyConfig:
         self.train_config()  # validates the overrides (names the bad field)
         self.finetune_config()
 
-    def train_config(self, world: RealWorld | None = None):
+    def train_config(self):
         """The pre-training's :class:`~spinback.learning.config.TrainConfig`: random targets
-        and, given the world, its camera (interval, frames, drops, latency)."""
+        and the lab's camera (interval, frames, drops, latency)."""
         from spinback.learning.config import TrainConfig  # torch is imported only here
 
-        camera = {}
-        if world is not None:
-            cam = world.config.camera
-            camera = {
-                "obs_interval": cam.interval,
-                "n_points": cam.n_points,
-                "drop_prob": cam.drop_prob,
-                "latency": cam.latency,
-            }
+        lab = self.lab
+        camera = {
+            "obs_interval": lab.interval,
+            "n_points": lab.n_points,
+            "drop_prob": lab.drop_prob,
+            "latency": lab.latency,
+        }
         return TrainConfig.from_dict(
             {
                 **self.train_overrides,
@@ -204,6 +270,12 @@ class RealWorldStudyConfig:
         return json.loads(json.dumps(dataclasses.asdict(self)))
 
 
+def world_validation_rng(seed: int) -> np.random.Generator:
+    """The generator of the study's validation strokes: a stream of its own, so that the
+    validation balls are neither the test balls nor the fine-tuning strokes."""
+    return np.random.default_rng(seed_sequence(seed, SeedStream.REAL_TEST).spawn(1)[0])
+
+
 def world_test_rng(seed: int) -> np.random.Generator:
     """The generator of the study's test strokes: a fresh one per policy gives every policy the
     same balls, targets, frames and robot errors (the world's draws never depend on the
@@ -212,27 +284,34 @@ def world_test_rng(seed: int) -> np.random.Generator:
 
 
 def calibrate_world(
-    world: RealWorld, serves: int, seed: int, base: BallParams | None = None
+    world: RealWorld,
+    serves: int,
+    seed: int,
+    base: BallParams | None = None,
+    *,
+    lab: LabCamera | None = None,
 ) -> Calibration:
     """Stage 0 of the study: calibrate the physics from the camera's frames of served balls.
 
     The camera records ``serves`` serves to the hitting plane (:meth:`RealWorld.record_serves`,
     a stream of its own), and :func:`spinback.calibrate.calibrate` fits :data:`CALIBRATED` with
     one spin per serve as a nuisance parameter, weighting each frame by the camera's stated
-    noise (the σ of a uniform ±n mm error, n/√3). Only frames reach the fit, never the truth.
+    noise as the lab states it (``lab.noise_mm``; the σ of a uniform ±n mm error, n/√3). Only
+    frames reach the fit, never the truth.
 
     Args:
         world: the stand-in world.
         serves: number of serves, ≥ 1.
         seed: the study's seed.
         base: the starting values and the coefficients not fitted (Table 1 by default).
+        lab: what the lab knows of its camera (default :class:`LabCamera`).
 
     Returns:
         The calibration (fitted values with uncertainties, residuals, per-serve spins).
     """
     rng = np.random.default_rng(seed_sequence(seed, SeedStream.REAL_CALIBRATION))
     flights = world.record_serves(serves, rng)
-    sigma = float(np.mean(world.config.camera.noise_mm)) / 1000.0 / math.sqrt(3.0)
+    sigma = float(np.mean((lab or LabCamera()).noise_mm)) / 1000.0 / math.sqrt(3.0)
     config = CalibrationConfig(fit=CALIBRATED, noise=max(sigma, 1e-4), fit_time_scale=False)
     return calibrate(flights, base or BallParams(), config)
 
@@ -284,7 +363,7 @@ def errors_of(result: RealResult) -> EpisodeErrors:
 
 
 def _pretrain(
-    out: Path, config: RealWorldStudyConfig, world: RealWorld, params: BallParams, progress
+    out: Path, config: RealWorldStudyConfig, params: BallParams, progress
 ) -> tuple[Path, float]:
     from spinback.learning.train import train
 
@@ -294,7 +373,7 @@ def _pretrain(
 
     t0 = time.perf_counter()
     run_dir = out / "pretrain"
-    train(config.train_config(world), run_dir, params=params, progress=on_train)
+    train(config.train_config(), run_dir, params=params, progress=on_train)
     return run_dir, time.perf_counter() - t0
 
 
@@ -366,6 +445,12 @@ def _relative(path: Path, out: Path) -> str:
     return str(path.relative_to(out)) if path.is_relative_to(out) else str(path)
 
 
+def within_fraction(errors: EpisodeErrors, radius: float = 0.2) -> float:
+    """The share of all strokes whose return landed in, within ``radius`` m of its target."""
+    near = errors.success & (np.linalg.norm(np.nan_to_num(errors.landing_error), axis=1) <= radius)
+    return float(np.mean(near)) if len(near) else 0.0
+
+
 def _mean_abs_x(errors: EpisodeErrors) -> float | None:
     ok = errors.success
     return float(np.mean(np.abs(errors.landing_error[ok, 0]))) if ok.any() else None
@@ -378,6 +463,7 @@ def run_realworld(
     checkpoint: str | Path | None = None,
     params: BallParams | None = None,
     world: RealWorld | None = None,
+    world_file: str | Path | None = None,
     command: str = "spinback realworld",
     progress: Progress | None = None,
 ) -> dict[str, Any]:
@@ -390,7 +476,9 @@ def run_realworld(
             interval and count must be the world camera's).
         params: the ball parameters the simulation and the non-oracle policies use; by default
             the calibration of stage 0 (Table 1 if ``config.calibration_serves`` is 0).
-        world: the stand-in world (default :class:`~spinback.reality.RealityConfig`).
+        world: the stand-in world (default: the shipped model-error world,
+            :data:`~spinback.reality.world_file.DEFAULT_WORLD`).
+        world_file: the file ``world`` was read from (recorded in the report).
         command: the command line recorded in the report.
         progress: called as the study advances.
 
@@ -411,6 +499,7 @@ def run_realworld(
             checkpoint=checkpoint,
             params=params,
             world=world,
+            world_file=world_file,
             command=command,
             progress=progress,
         )
@@ -423,6 +512,7 @@ def _run_realworld(
     checkpoint: str | Path | None,
     params: BallParams | None,
     world: RealWorld | None,
+    world_file: str | Path | None,
     command: str,
     progress: Progress | None,
 ) -> dict[str, Any]:
@@ -431,27 +521,29 @@ def _run_realworld(
     from spinback.learning.policy import DrlPolicy
 
     config = config or RealWorldStudyConfig()
-    world = world or RealWorld()
+    world = world or RealWorld(default_world())
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     given = params
+    world_dict = world_to_dict(world.config)
     check_study_settings(
         out,
         {
             "study": config.to_dict(),
             "params": None if given is None else given.to_dict(),
             "checkpoint": None if checkpoint is None else str(checkpoint),
-            "world": json.loads(json.dumps(dataclasses.asdict(world.config))),
+            "world": world_dict,
         },
     )
     t0 = time.perf_counter()
+    lab = config.lab
     calibration = None
     if given is not None:
         params, physics = given, "given"
     elif config.calibration_serves > 0:
         if progress:
             progress("calibrate", 0, 1)
-        fitted = calibrate_world(world, config.calibration_serves, config.seed)
+        fitted = calibrate_world(world, config.calibration_serves, config.seed, lab=lab)
         atomic_write_text(out / "calibration.json", json.dumps(fitted.to_dict(), indent=2) + "\n")
         calibration = _calibration_summary(fitted, config.calibration_serves, world, BallParams())
         params, physics = fitted.params, "calibrated"
@@ -460,44 +552,27 @@ def _run_realworld(
     else:
         params, physics = BallParams(), "table1"
     if checkpoint is None:
-        run_dir, pretrain_time = _pretrain(out, config, world, params, progress)
+        run_dir, pretrain_time = _pretrain(out, config, params, progress)
     else:
         run_dir, pretrain_time = Path(checkpoint), None
 
     drl_sim = DrlPolicy.load(run_dir, params=params)
-    cam = world.config.camera
-    if drl_sim.n_points != cam.n_points or not math.isclose(drl_sim.obs_dt, cam.interval):
+    if drl_sim.n_points != lab.n_points or not math.isclose(drl_sim.obs_dt, lab.interval):
         raise ValueError(
             f"the pre-trained run {run_dir} observes {drl_sim.n_points} frames "
-            f"{drl_sim.obs_dt!r} s apart; the world's camera gives {cam.n_points} frames "
-            f"{cam.interval!r} s apart (pre-train with the world's camera: omit --checkpoint)"
+            f"{drl_sim.obs_dt!r} s apart; the lab's camera gives {lab.n_points} frames "
+            f"{lab.interval!r} s apart (pre-train with the lab's camera: omit --checkpoint)"
         )
-    group = parse_group(config.group)
-    fit = FitConfig.for_group(max(group.spin_range, 1.0), world.config.camera.noise_mm)
-    policies: dict[str, Policy] = {
-        "traditional": TraditionalPolicy(params, fit),
-        "drl-sim": drl_sim,
-        "fit": FitPolicy(params, fit),
-        "oracle": OraclePolicy(world.config.ball),
-    }
 
-    def evaluate(policy: Policy, *, truth: bool = False) -> EpisodeErrors:
-        _, result = world.play(
-            policy, config.test_strokes, world_test_rng(config.seed), reveal_truth=truth
-        )
-        return errors_of(result)
+    def play(policy: Policy, rng: np.random.Generator, n: int, truth: bool = False):
+        return errors_of(world.play(policy, n, rng, reveal_truth=truth)[1])
 
-    errors: dict[str, EpisodeErrors] = {}
-    for i, name in enumerate(("traditional", "drl-sim", "fit", "oracle")):
-        if progress:
-            progress("evaluate", i, len(POLICIES))
-        errors[name] = evaluate(policies[name], truth=name == "oracle")
+    # 1. Fine-tune; every round is scored on the validation strokes only.
+    validation: dict[int, EpisodeErrors] = {}
 
-    tuned: dict[str, EpisodeErrors] = {}
-
-    def eta_of(policy: DrlPolicy) -> float:
-        e = evaluate(policy)
-        tuned["last"] = e
+    def validation_eta(policy: DrlPolicy) -> float:
+        e = play(policy, world_validation_rng(config.seed), config.validation_strokes)
+        validation[len(validation)] = e
         return float(np.mean(e.success))
 
     online = finetune_online(
@@ -509,19 +584,66 @@ def _run_realworld(
         config=config.finetune_config(),
         seed=config.seed,
         params=params,
-        evaluate=eta_of,
+        evaluate=validation_eta,
         progress=(lambda done, total: progress("finetune", done, total)) if progress else None,
     )
-    errors["drl-finetuned"] = tuned["last"]
+    rounds = [r.to_dict() | {"validation_eta": r.eta} for r in online.rounds]
+    # 2. Choose the final policy on the validation strokes: the choice is fixed before any
+    # test stroke is played.
+    chosen = best_fine_tuned_round(rounds)
+    final_dir = Path(chosen["run_dir"])
+    drl_final = DrlPolicy.load(final_dir, params=params)
+
+    # 3. Test: every policy, and every round of the curve, once on the same test strokes.
+    fit = FitConfig.for_group(max(parse_group(config.group).spin_range, 1.0), lab.noise_mm)
+    policies: dict[str, Policy] = {
+        "traditional": TraditionalPolicy(params, fit),
+        "drl-sim": drl_sim,
+        "drl-finetuned": drl_final,
+        "drl-parabolic": dataclasses.replace(drl_final, planner="parabolic"),
+        "fit": FitPolicy(params, fit),
+        "oracle": OraclePolicy(world.config.ball),
+    }
+    errors: dict[str, EpisodeErrors] = {}
+    for i, name in enumerate(POLICIES):
+        if progress:
+            progress("evaluate", i, len(POLICIES))
+        errors[name] = play(
+            policies[name], world_test_rng(config.seed), config.test_strokes, name == "oracle"
+        )
+    curve = []
+    for r in rounds:
+        folder = Path(r["run_dir"])
+        if folder == final_dir:
+            e = errors["drl-finetuned"]
+        elif folder == run_dir:
+            e = errors["drl-sim"]
+        else:
+            e = play(
+                DrlPolicy.load(folder, params=params),
+                world_test_rng(config.seed),
+                config.test_strokes,
+            )
+        curve.append(
+            {
+                "strokes": r["strokes"],
+                "batch_success": r["batch_success"],
+                "batch_reward": r["batch_reward"],
+                "validation_eta": r["validation_eta"],
+                "eta": float(np.mean(e.success)),
+                "within_0_2_m": within_fraction(e),
+                "chosen": folder == final_dir,
+                "run_dir": _relative(folder, out),
+            }
+        )
     diagnostics = {
         name: diagnose(
             DrlPolicy.load(folder, params=params), world, config.test_strokes, config.seed
         )
-        for name, folder in (("drl-sim", run_dir), ("drl-finetuned", online.run_dir))
+        for name, folder in (("drl-sim", run_dir), ("drl-finetuned", final_dir))
     }
     if progress:
         progress("evaluate", len(POLICIES), len(POLICIES))
-    errors = {p: errors[p] for p in POLICIES}
     for name, e in errors.items():
         e.save(out / f"errors_{name}.npz")
     results = [
@@ -530,11 +652,22 @@ def _run_realworld(
             policy=name,
             group=WORLD_GROUP,
             seed=config.seed,
-            camera_interval=world.config.camera.interval,
+            camera_interval=lab.interval,
         )
+        | {
+            "eta_ci": list(wilson_interval(int(e.success.sum()), len(e.success))),
+            "within_0_2_m": within_fraction(e),
+        }
         for name, e in errors.items()
     ]
-    curve = [r.to_dict() | {"run_dir": _relative(r.run_dir, out)} for r in online.rounds]
+    comparisons = {
+        f"{a} vs {b}": paired_comparison(errors[a].success, errors[b].success)
+        for a, b in (
+            ("drl-finetuned", "drl-sim"),
+            ("drl-finetuned", "fit"),
+            ("drl-parabolic", "traditional"),
+        )
+    }
     figures_dir = out / "figures"
     figures_dir.mkdir(exist_ok=True)
     figures.figure_deviations(errors, figures_dir / "deviations.png")
@@ -554,17 +687,28 @@ def _run_realworld(
         "strokes": config.strokes,
         "stroke_batch": config.stroke_batch,
         "test_strokes": config.test_strokes,
+        "validation_strokes": config.validation_strokes,
         "group": config.group,
         "episodes": config.episodes if checkpoint is None else None,
         "checkpoint": None if checkpoint is None else str(checkpoint),
-        "train_config": config.train_config(world).to_dict() if checkpoint is None else None,
+        "train_config": config.train_config().to_dict() if checkpoint is None else None,
         "finetune_config": config.finetune_config().to_dict(),
+        "tuned_on": config.tuned_on,
+        "tuned_on_this_world": config.tuned_on == TUNED_ON and world.config == RealityConfig(),
+        "lab": dataclasses.asdict(lab),
         "camera": dataclasses.asdict(world.config.camera),
+        "world": world_dict,
+        "world_file": None if world_file is None else str(world_file),
         "params": params.to_dict(),
         "physics": physics,
         "calibration": calibration,
         "world_ball": world.config.ball.to_dict(),
-        "target": fine_tuning_target(curve),
+        "chosen_round": {
+            "strokes": chosen["strokes"],
+            "validation_eta": chosen["validation_eta"],
+        },
+        "comparisons": comparisons,
+        "target": fine_tuning_target(results, comparisons, chosen["strokes"]),
         "paper": PAPER_REAL,
         "wall_time_s": time.perf_counter() - t0,
         "pretrain_time_s": pretrain_time,
@@ -580,12 +724,12 @@ def _run_realworld(
     atomic_write_text(out / "results.json", text + "\n")
     payload = json.loads(text)
     report = realworld_report(
-        results,
-        curve=curve,
+        payload["results"],
+        curve=payload["learning_curve"],
         diagnostics=diagnostics,
         mean_abs_x={p: _mean_abs_x(e) for p, e in errors.items()},
         figures=drawn,
-        run=run,
+        run=payload["run"],
     )
     atomic_write_text(out / "report.md", report)
     return payload

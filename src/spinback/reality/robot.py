@@ -70,6 +70,11 @@ class CameraConfig:
             (:func:`spinback.env.observe`).
         outcome_noise_mm: (x, y, z) mm, half-widths of the uniform noise of the measured
             landing point (x, y) and net-crossing height (z) written to the stroke log.
+        rotation_deg: (about x, about y, about z) degrees, the error of the camera's extrinsic
+            calibration: every position it reports is the true one turned by these angles
+            (applied in the order x, y, z) about the table's centre ...
+        offset_mm: (x, y, z) mm, ... and then shifted by this offset (:meth:`to_camera`).
+            Zero (the default): the camera reports positions in the world frame.
     """
 
     rate_hz: float = 200.0
@@ -78,6 +83,8 @@ class CameraConfig:
     drop_prob: float = 0.05
     latency: float = 0.010
     outcome_noise_mm: tuple[float, float, float] = (2.0, 2.0, 2.0)
+    rotation_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    offset_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         check_numbers(self, ("rate_hz", "drop_prob", "latency"), positive=("rate_hz",))
@@ -89,11 +96,52 @@ class CameraConfig:
             raise ValueError(f"CameraConfig.drop_prob must lie in [0, 1), got {self.drop_prob!r}")
         _check_mm(self, "noise_mm")
         _check_mm(self, "outcome_noise_mm")
+        for name, limit in (("rotation_deg", 10.0), ("offset_mm", 100.0)):
+            value = getattr(self, name)
+            if (
+                not isinstance(value, tuple)
+                or len(value) != 3
+                or not all(
+                    isinstance(x, int | float) and not isinstance(x, bool) and abs(x) <= limit
+                    for x in value
+                )
+            ):
+                raise ValueError(
+                    f"CameraConfig.{name} must be three numbers of magnitude ≤ {limit:g}, "
+                    f"got {value!r}"
+                )
 
     @property
     def interval(self) -> float:
         """s, time between frames."""
         return 1.0 / self.rate_hz
+
+    @property
+    def calibrated(self) -> bool:
+        """True when the camera reports world-frame positions (no extrinsic error)."""
+        return not any(self.rotation_deg) and not any(self.offset_mm)
+
+    def to_camera(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Positions as this camera reports them: R·p + offset (R the rotations about x, then
+        y, then z by ``rotation_deg``); NaN rows (dropped frames) stay NaN.
+
+        Args:
+            points: (..., 3) m, world frame.
+
+        Returns:
+            (..., 3) m, the same positions in the camera's (mis-calibrated) frame; the input
+            itself when the camera is calibrated.
+        """
+        if self.calibrated:
+            return points
+        ax, ay, az = (math.radians(a) for a in self.rotation_deg)
+        cx, sx, cy, sy, cz, sz = (f(a) for a in (ax, ay, az) for f in (math.cos, math.sin))
+        rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+        ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+        rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+        rotation = rz @ ry @ rx
+        offset = np.asarray(self.offset_mm) * 1e-3
+        return np.asarray(points, dtype=np.float64) @ rotation.T + offset
 
 
 @dataclass(frozen=True)
@@ -236,7 +284,8 @@ def measure_outcome(
     """The camera's measurement of where N returns landed and how high they crossed the net.
 
     Random numbers: 3N uniforms (x, y of the landing, z of the net crossing), drawn for every
-    return.
+    return. The landing point (x, y, 0) and the net crossing (0, 0, z) are reported in the
+    camera's frame (:meth:`CameraConfig.to_camera`).
 
     Args:
         outcome: the true outcomes.
@@ -249,6 +298,11 @@ def measure_outcome(
     """
     n = len(outcome)
     noise = (2.0 * rng.random((n, 3)) - 1.0) * (np.asarray(camera.outcome_noise_mm) * 1e-3)
-    landing = np.where(outcome.landed[:, None], outcome.landing + noise[:, :2], 0.0)
-    net_z = np.where(outcome.net_crossed, outcome.net_height + noise[:, 2], 0.0)
+    seen_landing, seen_net = outcome.landing, outcome.net_height
+    if not camera.calibrated:
+        zeros = np.zeros(n)
+        seen_landing = camera.to_camera(np.column_stack([outcome.landing, zeros]))[:, :2]
+        seen_net = camera.to_camera(np.column_stack([zeros, zeros, outcome.net_height]))[:, 2]
+    landing = np.where(outcome.landed[:, None], seen_landing + noise[:, :2], 0.0)
+    net_z = np.where(outcome.net_crossed, seen_net + noise[:, 2], 0.0)
     return landing, net_z

@@ -46,6 +46,7 @@ from numpy.typing import NDArray
 
 from spinback._util.checks import check_numbers
 from spinback.control.planner import shoot
+from spinback.control.types import HitState
 from spinback.data import read_deepmind_states
 from spinback.env.serve import (
     NoValidServeError,
@@ -151,6 +152,8 @@ class ServingConfig:
             validity rules (hitting plane, reach, Table 1's velocity box, flight step).
         deepmind_path: the DeepMind ball-state JSON replayed in ``"deepmind"`` mode (their frame,
             e.g. the full ``rallies.json``); None for the shipped :data:`DEEPMIND_RALLIES`.
+        deepmind_share: in a preset mode, the probability that a serve is instead a replayed
+            DeepMind state (0: presets only, the default; 1 is ``"deepmind"`` mode).
     """
 
     mode: ServeMode = "mixed"
@@ -158,8 +161,12 @@ class ServingConfig:
     mix: tuple[float, ...] = (1.0, 1.0, 1.0)
     launch: ServeConfig = field(default_factory=ServeConfig)
     deepmind_path: str | None = None
+    deepmind_share: float = 0.0
 
     def __post_init__(self) -> None:
+        share = self.deepmind_share
+        if isinstance(share, bool) or not isinstance(share, int | float) or not 0 <= share <= 1:
+            raise ValueError(f"ServingConfig.deepmind_share must lie in [0, 1], got {share!r}")
         if self.mode not in SERVE_MODES:
             raise ValueError(
                 f"ServingConfig.mode must be one of {', '.join(SERVE_MODES)}, got {self.mode!r}"
@@ -340,6 +347,44 @@ def deepmind_pool(config: ServingConfig, params: BallParams) -> ServeBatch:
     return pool
 
 
+def _interleave(drawn: ServeBatch, replayed: ServeBatch, is_replayed: NDArray) -> ServeBatch:
+    """One batch of N serves: the replayed ones where ``is_replayed``, the drawn ones elsewhere
+    (each in its order); the rates are the drawn batch's."""
+    n = len(is_replayed)
+
+    def mix(a: NDArray, b: NDArray) -> NDArray:
+        out = np.empty((n, *a.shape[1:]), dtype=np.result_type(a, b))
+        out[~is_replayed], out[is_replayed] = a, b
+        return out
+
+    hit = HitState(
+        t=mix(drawn.hit.t, replayed.hit.t),
+        p=mix(drawn.hit.p, replayed.hit.p),
+        v=mix(drawn.hit.v, replayed.hit.v),
+        w=mix(drawn.hit.w, replayed.hit.w),
+    )
+    return ServeBatch(
+        p0=mix(drawn.p0, replayed.p0),
+        v0=mix(drawn.v0, replayed.v0),
+        w0=mix(drawn.w0, replayed.w0),
+        hit=hit,
+        bounce_t=mix(drawn.bounce_t, replayed.bounce_t),
+        bounce_p=mix(drawn.bounce_p, replayed.bounce_p),
+        bounce_v=mix(drawn.bounce_v, replayed.bounce_v),
+        net_z=mix(drawn.net_z, replayed.net_z),
+        y_hit=drawn.y_hit,
+        acceptance_rate=drawn.acceptance_rate,
+        n_drawn=drawn.n_drawn,
+        index=mix(drawn.index, replayed.index),
+    )
+
+
+def _interleave_names(names: NDArray[np.str_], is_replayed: NDArray) -> NDArray[np.str_]:
+    out = np.full(len(is_replayed), "deepmind", dtype=np.result_type(names, np.array("deepmind")))
+    out[~is_replayed] = names
+    return out
+
+
 def serve_balls(
     n: int, config: ServingConfig, rng: np.random.Generator, params: BallParams
 ) -> tuple[ServeBatch, NDArray[np.str_]]:
@@ -348,7 +393,9 @@ def serve_balls(
     Random numbers, in order: for ``"mixed"``, N uniforms choosing the presets; the N spins
     (:func:`draw_spins`, preset by preset); then per round 9 uniforms per ball still without a
     valid serve (and, from round :data:`_SPIN_REDRAW_AFTER` on, its new spin first). For
-    ``"deepmind"``, one choice of N records from the valid pool.
+    ``"deepmind"``, one choice of N records from the valid pool. With ``deepmind_share`` > 0
+    in a preset mode, first N uniforms choosing the replayed serves, then one choice of those
+    from the pool, then the presets' draws for the others.
 
     Args:
         n: number of serves, ≥ 0.
@@ -369,6 +416,17 @@ def serve_balls(
         pool = deepmind_pool(config, params)
         pick = rng.choice(len(pool), size=n, replace=n > len(pool))
         return pool.select(pick), np.full(n, "deepmind")
+    if config.deepmind_share > 0:
+        # The one-source path below keeps its draws when the share is 0 (same seed, same serves).
+        replayed = rng.random(n) < config.deepmind_share
+        k = int(replayed.sum())
+        pool = deepmind_pool(config, params)
+        pick = rng.choice(len(pool), size=k, replace=k > len(pool))
+        recorded = pool.select(pick)
+        served, names = serve_balls(
+            n - k, dataclasses.replace(config, deepmind_share=0.0), rng, params
+        )
+        return _interleave(served, recorded, replayed), _interleave_names(names, replayed)
     if config.mode == "mixed":
         presets = list(config.presets)
         weights = np.asarray(config.mix) / sum(config.mix)

@@ -64,6 +64,7 @@ from spinback.env.episode import (
 from spinback.env.groups import Group
 from spinback.env.observe import observe
 from spinback.physics import BallParams
+from spinback.reality.racket import RacketConfig, effective_velocity
 from spinback.reality.robot import (
     CameraConfig,
     Execution,
@@ -118,6 +119,8 @@ class RealityConfig(ReturnTaskConfig):
             validity rules and the hitting plane ``serving.launch.y_hit``).
         camera: the stereo camera (rate, frames, noise, drops, latency, outcome measurement).
         robot: the racket's execution errors.
+        racket: the rubber's speed-dependent restitution (:mod:`spinback.reality.racket`;
+            the default keeps the constant e_r of ``ball``).
         target_mode: ``"random"`` (default here): each stroke draws x_d, y_d and H_set
             uniformly from the ranges (docs/physics.md §4); ``"fixed"``: every stroke aims at
             ``target`` and ``net_height``.
@@ -130,6 +133,7 @@ class RealityConfig(ReturnTaskConfig):
     serving: ServingConfig = field(default_factory=ServingConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
+    racket: RacketConfig = field(default_factory=RacketConfig)
     target_mode: TargetMode = "random"
 
     def __post_init__(self) -> None:
@@ -138,6 +142,7 @@ class RealityConfig(ReturnTaskConfig):
             ("serving", ServingConfig),
             ("camera", CameraConfig),
             ("robot", RobotConfig),
+            ("racket", RacketConfig),
         ):
             if not isinstance(getattr(self, name), kind):
                 raise ValueError(
@@ -238,6 +243,8 @@ class RealWorld:
         cfg = self._config
         serves, spin_type = serve_balls(n, cfg.serving, rng, cfg.ball)
         tasks = tasks_from_serves(serves, self._task, rng, cfg.ball)
+        if not cfg.camera.calibrated:
+            tasks = dataclasses.replace(tasks, positions=cfg.camera.to_camera(tasks.positions))
         return RealBalls(tasks=tasks, spin_type=spin_type)
 
     def record_serves(self, n: int, rng: np.random.Generator) -> list[Trajectory]:
@@ -276,6 +283,7 @@ class RealWorld:
             drop_prob=cam.drop_prob,
             latency=cam.latency,
         )
+        positions = cam.to_camera(positions)
         stamps = np.arange(positions.shape[1]) * cam.interval
         out = []
         for i in range(int(n)):
@@ -333,6 +341,18 @@ class RealWorld:
         struck_tasks = dataclasses.replace(
             tasks, serves=dataclasses.replace(tasks.serves, hit=struck)
         )
+        usable = executed.well_formed() & np.asarray(executed.feasible, dtype=bool)
+        if usable.any():
+            # The rubber's speed-dependent e_r as the equivalent racket velocity (racket.py).
+            velocity = np.array(executed.velocity, dtype=np.float64)
+            velocity[usable] = effective_velocity(
+                struck.v[usable],
+                velocity[usable],
+                np.asarray(executed.normal, dtype=np.float64)[usable],
+                cfg.ball,
+                cfg.racket,
+            )
+            executed = dataclasses.replace(executed, velocity=velocity)
         episode = play(struck_tasks, executed, cfg.ball)
         landing, net_z = measure_outcome(episode.outcome, cfg.camera, rng)
         result = RealResult(
