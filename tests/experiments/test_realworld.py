@@ -15,12 +15,18 @@ from spinback.experiments.realworld import (
     CALIBRATED,
     POLICIES,
     RealWorldStudyConfig,
+    best_fine_tuned_round,
     calibrate_world,
+    realworld_report,
     run_realworld,
     world_test_rng,
+    world_validation_rng,
 )
+from spinback.experiments.realworld_report import world_lines
+from spinback.learning.policy import DrlPolicy
 from spinback.physics import BallParams, Failure
 from spinback.reality import RealWorld, read_strokes
+from spinback.reality.world_file import default_world
 from tests.cli.test_evaluate import KEYS
 from tests.tiny import TINY_TRAIN
 
@@ -28,6 +34,7 @@ TINY = RealWorldStudyConfig(
     strokes=30,
     stroke_batch=15,
     test_strokes=40,
+    validation_strokes=30,
     episodes=200,
     calibration_serves=12,
     train_overrides=TINY_TRAIN,
@@ -60,8 +67,9 @@ def test_results_json_schema(study) -> None:
     assert run["camera"]["rate_hz"] == 200.0 and run["train_config"]["group"] == "100-2-2-2"
     assert [r["policy"] for r in data["results"]] == list(POLICIES)
     for r in data["results"]:
-        assert set(r) == KEYS and r["episodes"] == 40 and r["group"] == "realworld"
-        assert 0.0 <= r["eta"] <= 1.0
+        assert set(r) == KEYS | {"eta_ci", "within_0_2_m"}
+        assert r["episodes"] == 40 and r["group"] == "realworld"
+        assert r["eta_ci"][0] <= r["eta"] <= r["eta_ci"][1] and r["within_0_2_m"] <= r["eta"]
         assert sum(r["failures"].values()) == round(40 * (1 - r["eta"]))
     by = {r["policy"]: r for r in data["results"]}
     assert by["oracle"]["spin_error_std_rad_s"] == [0.0, 0.0, 0.0]  # it reads the truth
@@ -75,12 +83,20 @@ def test_learning_curve_is_consistent_with_the_table(study) -> None:
     by = {r["policy"]: r for r in payload["results"]}
     # Round 0 is the pre-trained policy on the same test strokes: the very same η.
     assert curve[0]["eta"] == by["drl-sim"]["eta"]
-    assert curve[-1]["eta"] == by["drl-finetuned"]["eta"]
-    assert curve[-1]["run_dir"] == "finetune/rounds/02"
+    # The final policy is the round of best validation η, and its test η is that round's.
+    chosen = [c for c in curve if c["chosen"]]
+    assert len(chosen) == 1 and chosen[0]["validation_eta"] == max(
+        c["validation_eta"] for c in curve
+    )
+    assert chosen[0]["eta"] == by["drl-finetuned"]["eta"]
+    assert payload["run"]["chosen_round"]["strokes"] == chosen[0]["strokes"]
     target = payload["run"]["target"]
-    # The target counts fine-tuned policies only (round 0 is the pre-trained one).
-    assert target["best_eta_within"] == max(c["eta"] for c in curve[1:])
-    assert target["met"] == (target["best_eta_within"] >= 0.9)
+    assert target["final_eta"] == by["drl-finetuned"]["eta"]
+    versus = payload["run"]["comparisons"]["drl-finetuned vs drl-sim"]
+    assert target["above_pretrained"] == versus["a_better"]
+    assert target["met"] == (
+        target["final_eta"] >= 0.95 and versus["a_better"] and target["above_fit"]
+    )
     log = read_strokes(out / "finetune" / "strokes.csv")
     assert len(log) == 30 and log.has_spin.all()
 
@@ -99,28 +115,117 @@ def test_diagnostics_reproduce_the_table(study) -> None:
     assert sim["eta_true_spin"] == tuned["eta_true_spin"]
 
 
-def test_fine_tuning_strokes_are_not_the_test_strokes(study) -> None:
-    out, _, _ = study
+def _first_frames_shared(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether any ball's first camera frame in ``a`` is also one in ``b``."""
+    both = np.isfinite(a).all(axis=1)[:, None] & np.isfinite(b).all(axis=1)[None, :]
+    return bool((np.all(np.isclose(a[:, None], b[None, :], atol=1e-9), axis=2) & both).any())
+
+
+def test_the_three_stroke_sets_are_disjoint(study) -> None:
+    out, payload, _ = study
+    world = RealWorld(default_world())
     log = read_strokes(out / "finetune" / "strokes.csv")
-    test = RealWorld().serve(40, world_test_rng(TINY.seed))
-    first = test.tasks.positions[:, 0]
-    logged = log.positions[:, 0]
-    both = np.isfinite(first).all(axis=1)[:, None] & np.isfinite(logged).all(axis=1)[None, :]
-    same = np.all(np.isclose(first[:, None], logged[None, :], atol=1e-9), axis=2) & both
-    assert not same.any()
+    test = world.serve(40, world_test_rng(TINY.seed)).tasks.positions[:, 0]
+    validation = world.serve(30, world_validation_rng(TINY.seed)).tasks.positions[:, 0]
+    tuning = log.positions[:, 0]
+    assert not _first_frames_shared(test, tuning)
+    assert not _first_frames_shared(test, validation)
+    assert not _first_frames_shared(validation, tuning)
+    # The test strokes of the study are those of world_test_rng: drl-sim's errors replay.
+    replay = RealWorld(default_world()).play(
+        DrlPolicy.load(out / "pretrain", params=BallParams.from_dict(payload["run"]["params"])),
+        40,
+        world_test_rng(TINY.seed),
+    )[1]
+    saved = EpisodeErrors.load(out / "errors_drl-sim.npz")
+    assert np.array_equal(replay.episode.outcome.success, saved.success)
+
+
+def test_nothing_is_chosen_on_the_test_strokes(tmp_path, monkeypatch) -> None:
+    """The final round is fixed before the first test stroke is served, and from the
+    validation η alone."""
+    from spinback.experiments import realworld
+
+    served_tests: list[int] = []
+    real_test_rng = realworld.world_test_rng
+
+    def counting_test_rng(seed: int):
+        served_tests.append(seed)
+        return real_test_rng(seed)
+
+    chosen_on: list[list] = []
+    real_choose = realworld.best_fine_tuned_round
+
+    def guarded_choose(curve):
+        assert not served_tests, "a test stroke was played before the final round was chosen"
+        chosen_on.append([{k: c[k] for k in c if k != "run_dir"} for c in curve])
+        return real_choose(curve)
+
+    monkeypatch.setattr(realworld, "world_test_rng", counting_test_rng)
+    monkeypatch.setattr(realworld, "best_fine_tuned_round", guarded_choose)
+    config = dataclasses.replace(TINY, strokes=20, stroke_batch=10, test_strokes=20)
+    payload = run_realworld(tmp_path / "s", config)
+    assert len(chosen_on) == 1 and served_tests
+    # What the choice saw holds no test result.
+    for c in chosen_on[0]:
+        assert "test" not in " ".join(c) and c["eta"] == c["validation_eta"]
+    assert payload["run"]["chosen_round"]["validation_eta"] == max(
+        c["validation_eta"] for c in payload["learning_curve"]
+    )
+
+
+def test_the_choice_reads_validation_only() -> None:
+    curve = [
+        {"strokes": 0, "validation_eta": 0.5, "eta": 0.9},
+        {"strokes": 50, "validation_eta": 0.7, "eta": 0.1},
+        {"strokes": 100, "validation_eta": 0.7, "eta": 0.99},
+        {"strokes": 350, "validation_eta": 0.9, "eta": 0.99},  # beyond the stroke budget
+    ]
+    assert best_fine_tuned_round(curve)["strokes"] == 50  # the earlier of a tie
+    with pytest.raises(ValueError, match="validation"):
+        best_fine_tuned_round([{"strokes": 0, "eta": 0.9}])
+
+
+def test_report_text_follows_the_world(study) -> None:
+    _, payload, _ = study
+    run = payload["run"]
+    here = world_lines(run["world"], run["params"])
+    other = dict(run["world"])
+    other["ball"] = {**run["world"]["ball"], "aero": "constant", "e_n_slope": 0.0}
+    other["camera"] = {**run["world"]["camera"], "rotation_deg": [0, 0, 0], "offset_mm": [0, 0, 0]}
+    other["serving"] = {**run["world"]["serving"], "deepmind_share": 0.0}
+    there = world_lines(other, run["params"])
+    assert here != there
+    assert "spin-ratio lift" in " ".join(here) and "spin-ratio lift" not in " ".join(there)
+    assert "extrinsics off" in " ".join(here) and "exact extrinsics" in " ".join(there)
+    assert "DeepMind" in " ".join(here) and "DeepMind" not in " ".join(there)
+    report = realworld_report(
+        payload["results"],
+        curve=payload["learning_curve"],
+        diagnostics={},
+        mean_abs_x={},
+        figures=[],
+        run={**run, "world": other},
+    )
+    assert "exact extrinsics" in report and "spin-ratio lift" not in report
 
 
 def test_report_holds_the_numbers_and_figures_exist(study) -> None:
     out, payload, _ = study
     report = (out / "report.md").read_text()
     for r in payload["results"]:
-        assert f"| {r['policy']} | {100 * r['eta']:.1f} % |" in report
-    for paper in ("71.9 %", "16 %", "| 209 |", "| 72 |"):
+        assert f"| {r['policy']} | {100 * r['eta']:.1f} % [" in report
+    for paper in ("71.9 % of 292 test strokes", "16.0 % of 100 test strokes", "| 209 |", "| 72 |"):
         assert paper in report
     assert ("**Met.**" in report) == payload["run"]["target"]["met"]
-    assert "only fakes the spin" in report and "## What limits the DRL policy" in report
+    assert "## What limits the DRL policy" in report and "model_error_world.json" in report
+    helps = payload["run"]["comparisons"]["drl-finetuned vs drl-sim"]["a_better"]
+    assert ("Fine-tuning helps" in report) == helps
     for c in payload["learning_curve"]:
-        assert f"| {c['strokes']} | {100 * c['eta']:.1f} % |" in report
+        assert (
+            f"| {c['strokes']} | {100 * c['validation_eta']:.1f} % | {100 * c['eta']:.1f} % |"
+            in report
+        )
     figures = sorted((out / "figures").glob("*.png"))
     assert {f.name for f in figures} == {
         "deviations.png",
@@ -143,7 +248,7 @@ def test_checkpoint_with_another_camera_is_refused(tmp_path) -> None:
 
     run = tmp_path / "run8ms"  # trained with the environment's 8 ms frames
     train(TrainConfig.from_dict({**TINY_TRAIN, "episodes": 100}), run)
-    with pytest.raises(ValueError, match=r"0\.008 s apart; the world's camera gives 20 frames"):
+    with pytest.raises(ValueError, match=r"0\.008 s apart; the lab's camera gives 20 frames"):
         run_realworld(tmp_path / "study", TINY, checkpoint=run)
 
 
@@ -158,6 +263,10 @@ def test_bad_settings() -> None:
         RealWorldStudyConfig(finetune={"updatez": 3})
     with pytest.raises(ValueError, match="group"):
         RealWorldStudyConfig(group="fast")
+    with pytest.raises(ValueError, match="unknown LabCamera field"):
+        RealWorldStudyConfig(lab={"fps": 200})
+    with pytest.raises(ValueError, match="n_points"):
+        RealWorldStudyConfig(lab={"n_points": 1})
 
 
 def test_deviation_figure_with_a_policy_that_never_lands_in(tmp_path) -> None:
@@ -212,8 +321,9 @@ def test_the_study_plans_with_its_calibration(study) -> None:
     assert BallParams.from_dict(saved["params"]) == BallParams.from_dict(run["params"])
     coefficients = run["calibration"]["coefficients"]
     assert set(coefficients) >= {"C_d", "C_m", "spin_decay", "e_n", "mu"}
-    for c in coefficients.values():
-        assert c["fitted"] == pytest.approx(c["world"], rel=0.1)
+    # The world's lift saturates with the spin ratio: the constant-C_m fit of the serves
+    # cannot give back its slope at S → 0 (model error that calibration does not close).
+    assert abs(coefficients["C_m"]["fitted"] / coefficients["C_m"]["world"] - 1) > 0.2
     # The pre-trained run simulated the calibrated physics, not Table 1 nor the world's.
     pre = BallParams.load(out / "pretrain" / "params.json")
     assert pre == BallParams.from_dict(run["params"]) != BallParams()

@@ -82,7 +82,7 @@ from spinback.experiments.run_info import (
 from spinback.physics import BallParams
 from spinback.reality.robot import CameraConfig
 from spinback.reality.world import RealityConfig, RealResult, RealWorld
-from spinback.reality.world_file import default_world, world_to_dict
+from spinback.reality.world_file import DEFAULT_WORLD, default_world, world_to_dict
 
 __all__ = [
     "CALIBRATED",
@@ -521,7 +521,8 @@ def _run_realworld(
     from spinback.learning.policy import DrlPolicy
 
     config = config or RealWorldStudyConfig()
-    world = world or RealWorld(default_world())
+    if world is None:
+        world, world_file = RealWorld(default_world()), DEFAULT_WORLD
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     given = params

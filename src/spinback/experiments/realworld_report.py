@@ -263,7 +263,8 @@ def realworld_report(
         "traditional": f"{1e3 * trad_p['landing_x_mean_m']:.0f}",
         "drl-parabolic": f"{1e3 * drl_p['landing_x_mean_m']:.0f}",
     }
-    world_name = run.get("world_file") or "the given world"
+    world_file = run.get("world_file")
+    world_name = f"`{Path(world_file).name}`" if world_file else "given as an object"
     chosen = run.get("chosen_round") or {}
     lines = ["# spinback: the real-robot study (§V) in the stand-in real world", ""]
     lines += [
