@@ -9,6 +9,7 @@ from typer.testing import CliRunner
 
 from spinback.cli import realworld as realworld_cli
 from spinback.experiments.realworld import POLICIES
+from spinback.reality import RealityConfig, save_world, world_to_dict
 from tests.experiments.test_realworld import TINY_TRAIN
 
 app = typer.Typer()
@@ -22,8 +23,14 @@ def test_realworld_command_writes_the_study(tmp_path) -> None:
     tune_cfg = tmp_path / "tune.json"
     tune_cfg.write_text(json.dumps({"updates": 40}))
     out = tmp_path / "study"
+    world = tmp_path / "plain_world.json"
+    save_world(RealityConfig(), world)
     args = [
         "realworld",
+        "--world",
+        str(world),
+        "--validation-strokes",
+        "20",
         "--strokes",
         "20",
         "--stroke-batch",
@@ -48,7 +55,9 @@ def test_realworld_command_writes_the_study(tmp_path) -> None:
     assert data["run"]["seed"] == 1 and data["run"]["finetune_config"]["updates"] == 40
     assert [c["strokes"] for c in data["learning_curve"]] == [0, 10, 20]
     assert "learning curve" in res.output and "target" in res.output
-    assert (out / "report.md").is_file()
+    report = (out / "report.md").read_text()
+    assert "`plain_world.json`" in report and "exact extrinsics" in report
+    assert data["run"]["world"] == world_to_dict(RealityConfig())
 
 
 def test_realworld_command_refuses_bad_settings(tmp_path) -> None:
@@ -62,3 +71,10 @@ def test_realworld_command_refuses_bad_settings(tmp_path) -> None:
     )
     res = CliRunner().invoke(app, ["realworld", "--out", str(tmp_path / "s"), "--strokes", "0"])
     assert res.exit_code != 0
+    bad_world = tmp_path / "world.json"
+    bad_world.write_text(json.dumps({"camera": {"fps": 100}}))
+    res = CliRunner().invoke(
+        app, ["realworld", "--out", str(tmp_path / "s"), "--world", str(bad_world)]
+    )
+    flat = " ".join(res.output.replace("│", " ").split())
+    assert res.exit_code != 0 and "unknown CameraConfig field(s): fps" in flat

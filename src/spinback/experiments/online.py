@@ -5,8 +5,9 @@
 strokes with Gaussian exploration noise on its spin (:class:`ExploringPolicy`); the strokes are
 logged in the stroke-log format (:mod:`spinback.reality.strokes`) and the **pre-trained** run is
 fine-trained on all strokes so far (:func:`spinback.learning.finetune.finetune`), so that the
-policy after n strokes depends only on those n strokes. η after every round is the learning
-curve.
+policy after n strokes depends only on those n strokes. The evaluator's η after every round
+(the real-world study's: η on its validation strokes, which alone choose the final round) is
+the learning curve.
 
 The loop's folder::
 
@@ -171,8 +172,8 @@ def finetune_online(
         config: fine-tuning hyperparameters (and the exploration noise).
         seed: seeds the world's draws, the exploration and the fine-tunings.
         params: ball parameters of the deploy function (default: the run's own).
-        evaluate: η of a policy on test balls (e.g. the study's), called for the pre-trained
-            policy and after every round.
+        evaluate: η of a policy on held-out balls (the study's validation strokes), called for
+            the pre-trained policy and after every round.
         progress: called with (strokes done, strokes) after every round.
 
     Returns:

@@ -1,26 +1,30 @@
-"""The paper's §V real-robot study, in the stand-in real world: pre-train, fine-train, compare.
+"""The paper's §V real-robot study, in the stand-in real world: pre-train, fine-tune, compare.
+
+The world is one JSON file (:mod:`spinback.reality.world_file`; by default the shipped
+model-error world, whose model differs from the planner's in form). The policies see only the
+camera's frames, the stroke log and the calibration; the camera settings the lab uses come from
+:class:`LabCamera`, never from the world.
 
 0. **Calibrate** (:func:`calibrate_world`): the camera watches ``calibration_serves`` serves
    of the serving robot to the hitting plane, no stroke played, and
    :func:`spinback.calibrate.calibrate` fits the flight and table coefficients (C_d, C_m, spin
-   decay, e_n, μ) to those frames, as a lab would before its first stroke; the racket keeps
-   Table 1 (a serve does not touch it; fine-training absorbs the racket's difference). The
-   fitted parameters are what the simulation and every non-oracle policy plan with. Skipped
-   when ``params`` are given (e.g. from ``spinback calibrate`` on the lab's recordings) or
-   ``calibration_serves`` is 0 (Table 1).
-1. **Pre-train** the DRL policy in simulation (:func:`spinback.learning.train.train`): the
-   study's parameters, serves of the study's group, and the world's camera (frame interval,
-   frame count, dropped frames, latency; the group carries its noise): a lab knows its camera,
-   and its physics only as well as it calibrated it. Skipped when a pre-trained run is given.
-2. **Fine-train online** (:func:`spinback.experiments.online.finetune_online`): ``strokes`` real
-   strokes in rounds of ``stroke_batch``, played with exploration noise, logged
-   (``finetune/strokes.csv``) and fine-trained on; η on the test strokes after every round is
-   the learning curve.
-3. **Compare** on the same seeded test strokes (never used for fine-training; same balls,
-   targets, camera frames and robot errors for every policy): ``traditional`` (constant spin
-   80 rad/s, parabolic plan), ``drl-sim`` (pre-trained only), ``drl-finetuned``, ``fit``
-   (trajectory fit of the spin) and ``oracle`` (the true hitting-plane state and, for a fair
-   ceiling, the world's own physics). The others plan with the study's ``params``.
+   decay, e_n, μ) of the planner's model to those frames, as a lab would before its first
+   stroke; the racket keeps Table 1 (a serve does not touch it). Skipped when ``params`` are
+   given or ``calibration_serves`` is 0 (Table 1).
+1. **Pre-train** the DRL policy in simulation (:func:`spinback.learning.train.train`) with the
+   study's parameters, serves of the study's group and the lab's camera. Skipped when a
+   pre-trained run is given.
+2. **Fine-tune online** (:func:`spinback.experiments.online.finetune_online`): ``strokes``
+   strokes in rounds of ``stroke_batch``, with exploration noise, logged
+   (``finetune/strokes.csv``); every round's policy is scored on the **validation** strokes.
+3. **Choose** the final policy on the validation η alone (:func:`best_fine_tuned_round`),
+   before any test stroke is played.
+4. **Test** once on the same seeded test strokes (a third stream; same balls, targets, frames
+   and robot errors for every policy): ``traditional`` (constant spin, parabolic plan),
+   ``drl-sim`` (pre-trained only), ``drl-finetuned`` (the final policy), ``drl-parabolic`` (its
+   spin with the parabolic plan: the paper's comparison with ``traditional``), ``fit`` and
+   ``oracle``; and every round of the learning curve. Paired comparisons on these strokes
+   (:mod:`spinback.experiments.realworld_stats`) decide whether fine-tuning helps.
 
 The folder::
 
@@ -28,9 +32,11 @@ The folder::
     calibration.json      the calibration of stage 0 (``spinback calibrate``'s format; its
                           ``params`` are the study's, readable by ``--params``)
     pretrain/             the simulation run (resumable, as spinback train)
-    finetune/             strokes.csv, learning_curve.csv, rounds/NN (fine-tuned run folders)
+    finetune/             strokes.csv, learning_curve.csv (validation η), rounds/NN
     errors_<policy>.npz   per-stroke errors of every policy on the test strokes
-    results.json          {"run": ..., "results": [results objects], "learning_curve": [...]}
+    results.json          {"run": ..., "results": [results objects with eta_ci and
+                          within_0_2_m], "learning_curve": [rounds with validation_eta, eta
+                          (test), chosen], "diagnostics": ...}
     report.md, figures/   the table beside the paper's numbers, Fig. 12-style histograms,
                           the learning curve
 

@@ -1,6 +1,12 @@
 """The stand-in real world: one config of everything unlike the virtual environment, and the
 world that plays strokes in it and logs them.
 
+:class:`RealityConfig` is written as one JSON file (:mod:`spinback.reality.world_file`); the
+shipped default world of ``spinback realworld`` differs from the planner's model in form
+(spin-ratio lift, e_n(v_z), a speed-dependent rubber, camera extrinsics, DeepMind serves).
+``RealityConfig()`` itself is the coefficients-only world below: the planner's equations with
+other numbers.
+
 Physics (:data:`REALITY_BALL`), published or calibrated values instead of the paper's Table 1:
 
 =============  ==============  =========  =====================================================
@@ -25,13 +31,15 @@ One stroke of :meth:`RealWorld.play`:
 
 1. the serving robot serves (:mod:`spinback.reality.serving`), flown with the reality physics;
 2. the camera observes the first frames and a target is set
-   (:func:`spinback.env.tasks_from_serves`, with the camera's rate, noise, drops and latency);
+   (:func:`spinback.env.tasks_from_serves`, with the camera's rate, noise, drops and latency;
+   positions in the camera's frame, :meth:`~spinback.reality.robot.CameraConfig.to_camera`);
 3. the policy decides from the observations and targets; the true hitting-plane state is in its
    request only when the caller grants it (``reveal_truth=True``, for an oracle);
 4. the robot executes the command with its errors and meets the ball δt late
    (:mod:`spinback.reality.robot`);
-5. the racket rebound, the return flight and the outcome with the reality physics, scored by the
-   environment's reward (:func:`spinback.env.play` on the struck state);
+5. the racket rebound (the rubber's e_r(u_n) as an equivalent racket velocity,
+   :mod:`spinback.reality.racket`), the return flight and the outcome with the reality
+   physics, scored by the environment's reward (:func:`spinback.env.play` on the struck state);
 6. the camera measures the landing point and the net-crossing height, and the stroke is logged
    (:class:`~spinback.reality.strokes.StrokeLog`).
 
