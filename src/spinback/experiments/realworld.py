@@ -451,9 +451,15 @@ def _relative(path: Path, out: Path) -> str:
     return str(path.relative_to(out)) if path.is_relative_to(out) else str(path)
 
 
+def within(errors: EpisodeErrors, radius: float = 0.2) -> np.ndarray:
+    """(N,) bool: the return landed in, within ``radius`` m of its target."""
+    dist = np.linalg.norm(np.nan_to_num(errors.landing_error), axis=1)
+    return errors.success & (dist <= radius)
+
+
 def within_fraction(errors: EpisodeErrors, radius: float = 0.2) -> float:
     """The share of all strokes whose return landed in, within ``radius`` m of its target."""
-    near = errors.success & (np.linalg.norm(np.nan_to_num(errors.landing_error), axis=1) <= radius)
+    near = within(errors, radius)
     return float(np.mean(near)) if len(near) else 0.0
 
 
@@ -675,6 +681,9 @@ def _run_realworld(
             ("drl-parabolic", "traditional"),
         )
     }
+    comparisons["within 0.2 m: drl-finetuned vs drl-sim"] = paired_comparison(
+        within(errors["drl-finetuned"]), within(errors["drl-sim"])
+    )
     figures_dir = out / "figures"
     figures_dir.mkdir(exist_ok=True)
     figures.figure_deviations(errors, figures_dir / "deviations.png")

@@ -210,7 +210,7 @@ def world_lines(world: Mapping[str, Any], planner: Mapping[str, Any]) -> list[st
     return lines
 
 
-def _comparison_sentence(c: Mapping[str, Any], a: str, b: str) -> str:
+def _comparison_sentence(c: Mapping[str, Any], a: str, b: str, what: str = "returned") -> str:
     lo, hi = c["difference_ci"]
     verdict = (
         f"**{a} is significantly better**"
@@ -224,7 +224,7 @@ def _comparison_sentence(c: Mapping[str, Any], a: str, b: str) -> str:
     return (
         f"{a} − {b} on the same {c['n']} test strokes: {100 * c['difference']:+.1f} points "
         f"(95 % CI {100 * lo:+.1f} to {100 * hi:+.1f}); {c['a_only']} strokes only {a} "
-        f"returned, {c['b_only']} only {b}; McNemar exact p = {c['p_value']:.3g}: {verdict}."
+        f"{what}, {c['b_only']} only {b}; McNemar exact p = {c['p_value']:.3g}: {verdict}."
     )
 
 
@@ -324,13 +324,22 @@ def realworld_report(
         if key in comparisons:
             a, b = key.split(" vs ")
             lines += ["", "- " + _comparison_sentence(comparisons[key], a, b)]
+    near = comparisons.get("within 0.2 m: drl-finetuned vs drl-sim")
+    if near is not None:
+        lines += [
+            "",
+            "- Returns landing within 0.2 m of the target, "
+            + _comparison_sentence(
+                near, "drl-finetuned", "drl-sim", "landed within 0.2 m of the target"
+            ),
+        ]
     versus = comparisons.get("drl-finetuned vs drl-sim")
     if versus is not None:
         lines += [
             "",
-            "Fine-tuning helps on these test strokes."
+            "Fine-tuning helps on these test strokes (η, paired)."
             if versus["a_better"]
-            else "The paired comparison does not show that fine-tuning helps.",
+            else "The paired comparison of η does not show that fine-tuning helps.",
         ]
     target = run.get("target") or {}
     if target:
