@@ -448,7 +448,12 @@ def realworld_report(
         "aerodynamic plan, with the study's physics.",
         "- **oracle**: the true hitting-plane state and the world's ball parameters "
         f"(aerodynamic model '{(run.get('world') or {}).get('ball', {}).get('aero', 'constant')}'"
-        "); the planner's constant-e_r racket, so a speed-dependent rubber is not known to it.",
+        ")"
+        + (
+            "; it plans with a constant-e_r racket, so the rubber's speed law is unknown to it."
+            if ((run.get("world") or {}).get("racket") or {}).get("e_r_slope")
+            else "."
+        ),
         "",
         "## Figures",
         "",
