@@ -344,7 +344,9 @@ def figure_learning_curve(
         )
     for name, eta in baselines.items():
         ax.axhline(100 * eta, ls="--", lw=1, color=_REAL_COLOURS.get(name, "grey"), label=name)
-    ax.axhline(100 * TARGET_ETA, ls="-", lw=0.8, color="grey", label=f"target {100 * TARGET_ETA:.0f} %")
+    ax.axhline(
+        100 * TARGET_ETA, ls="-", lw=0.8, color="grey", label=f"target {100 * TARGET_ETA:.0f} %"
+    )
     ax.axhline(
         100 * PAPER_REAL["drl"]["eta"], ls="-.", lw=0.8, color="purple", label="paper DRL 71.9 %"
     )
