@@ -78,3 +78,10 @@ def test_realworld_command_refuses_bad_settings(tmp_path) -> None:
     )
     flat = " ".join(res.output.replace("│", " ").split())
     assert res.exit_code != 0 and "unknown CameraConfig field(s): fps" in flat
+    bad_lab = tmp_path / "lab.json"
+    bad_lab.write_text(json.dumps({"fps": 100}))
+    res = CliRunner().invoke(
+        app, ["realworld", "--out", str(tmp_path / "s"), "--lab", str(bad_lab)]
+    )
+    flat = " ".join(res.output.replace("│", " ").split())
+    assert res.exit_code != 0 and "unknown LabCamera field(s): fps" in flat

@@ -70,6 +70,13 @@ def main(
     params: Annotated[
         Path | None, typer.Option(help="BallParams JSON of the simulation and the planners.")
     ] = None,
+    lab: Annotated[
+        Path | None,
+        typer.Option(
+            help="JSON of what the lab knows of its camera (LabCamera fields: rate_hz, "
+            "n_points, noise_mm, drop_prob, latency)."
+        ),
+    ] = None,
 ) -> None:
     """Pre-train, fine-train online in the stand-in world, compare five policies, report."""
     check_run_folder(out)
@@ -79,6 +86,8 @@ def main(
             fields["train_overrides"] = read_json_object(train_config)
         if finetune_config is not None:
             fields["finetune"] = read_json_object(finetune_config)
+        if lab is not None:
+            fields["lab"] = read_json_object(lab)
         config = RealWorldStudyConfig(
             strokes=strokes,
             stroke_batch=stroke_batch,
