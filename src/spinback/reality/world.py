@@ -1,6 +1,12 @@
 """The stand-in real world: one config of everything unlike the virtual environment, and the
 world that plays strokes in it and logs them.
 
+:class:`RealityConfig` is written as one JSON file (:mod:`spinback.reality.world_file`); the
+shipped default world of ``spinback realworld`` differs from the planner's model in form
+(spin-ratio lift, e_n(v_z), a speed-dependent rubber, camera extrinsics, DeepMind serves).
+``RealityConfig()`` itself is the coefficients-only world below: the planner's equations with
+other numbers.
+
 Physics (:data:`REALITY_BALL`), published or calibrated values instead of the paper's Table 1:
 
 =============  ==============  =========  =====================================================
@@ -25,13 +31,15 @@ One stroke of :meth:`RealWorld.play`:
 
 1. the serving robot serves (:mod:`spinback.reality.serving`), flown with the reality physics;
 2. the camera observes the first frames and a target is set
-   (:func:`spinback.env.tasks_from_serves`, with the camera's rate, noise, drops and latency);
+   (:func:`spinback.env.tasks_from_serves`, with the camera's rate, noise, drops and latency;
+   positions in the camera's frame, :meth:`~spinback.reality.robot.CameraConfig.to_camera`);
 3. the policy decides from the observations and targets; the true hitting-plane state is in its
    request only when the caller grants it (``reveal_truth=True``, for an oracle);
 4. the robot executes the command with its errors and meets the ball δt late
    (:mod:`spinback.reality.robot`);
-5. the racket rebound, the return flight and the outcome with the reality physics, scored by the
-   environment's reward (:func:`spinback.env.play` on the struck state);
+5. the racket rebound (the rubber's e_r(u_n) as an equivalent racket velocity,
+   :mod:`spinback.reality.racket`), the return flight and the outcome with the reality
+   physics, scored by the environment's reward (:func:`spinback.env.play` on the struck state);
 6. the camera measures the landing point and the net-crossing height, and the stroke is logged
    (:class:`~spinback.reality.strokes.StrokeLog`).
 
@@ -64,6 +72,7 @@ from spinback.env.episode import (
 from spinback.env.groups import Group
 from spinback.env.observe import observe
 from spinback.physics import BallParams
+from spinback.reality.racket import RacketConfig, effective_velocity
 from spinback.reality.robot import (
     CameraConfig,
     Execution,
@@ -118,6 +127,8 @@ class RealityConfig(ReturnTaskConfig):
             validity rules and the hitting plane ``serving.launch.y_hit``).
         camera: the stereo camera (rate, frames, noise, drops, latency, outcome measurement).
         robot: the racket's execution errors.
+        racket: the rubber's speed-dependent restitution (:mod:`spinback.reality.racket`;
+            the default keeps the constant e_r of ``ball``).
         target_mode: ``"random"`` (default here): each stroke draws x_d, y_d and H_set
             uniformly from the ranges (docs/physics.md §4); ``"fixed"``: every stroke aims at
             ``target`` and ``net_height``.
@@ -130,6 +141,7 @@ class RealityConfig(ReturnTaskConfig):
     serving: ServingConfig = field(default_factory=ServingConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
+    racket: RacketConfig = field(default_factory=RacketConfig)
     target_mode: TargetMode = "random"
 
     def __post_init__(self) -> None:
@@ -138,6 +150,7 @@ class RealityConfig(ReturnTaskConfig):
             ("serving", ServingConfig),
             ("camera", CameraConfig),
             ("robot", RobotConfig),
+            ("racket", RacketConfig),
         ):
             if not isinstance(getattr(self, name), kind):
                 raise ValueError(
@@ -238,6 +251,8 @@ class RealWorld:
         cfg = self._config
         serves, spin_type = serve_balls(n, cfg.serving, rng, cfg.ball)
         tasks = tasks_from_serves(serves, self._task, rng, cfg.ball)
+        if not cfg.camera.calibrated:
+            tasks = dataclasses.replace(tasks, positions=cfg.camera.to_camera(tasks.positions))
         return RealBalls(tasks=tasks, spin_type=spin_type)
 
     def record_serves(self, n: int, rng: np.random.Generator) -> list[Trajectory]:
@@ -276,6 +291,7 @@ class RealWorld:
             drop_prob=cam.drop_prob,
             latency=cam.latency,
         )
+        positions = cam.to_camera(positions)
         stamps = np.arange(positions.shape[1]) * cam.interval
         out = []
         for i in range(int(n)):
@@ -333,6 +349,18 @@ class RealWorld:
         struck_tasks = dataclasses.replace(
             tasks, serves=dataclasses.replace(tasks.serves, hit=struck)
         )
+        usable = executed.well_formed() & np.asarray(executed.feasible, dtype=bool)
+        if usable.any():
+            # The rubber's speed-dependent e_r as the equivalent racket velocity (racket.py).
+            velocity = np.array(executed.velocity, dtype=np.float64)
+            velocity[usable] = effective_velocity(
+                struck.v[usable],
+                velocity[usable],
+                np.asarray(executed.normal, dtype=np.float64)[usable],
+                cfg.ball,
+                cfg.racket,
+            )
+            executed = dataclasses.replace(executed, velocity=velocity)
         episode = play(struck_tasks, executed, cfg.ball)
         landing, net_z = measure_outcome(episode.outcome, cfg.camera, rng)
         result = RealResult(
