@@ -112,3 +112,24 @@ def test_the_policy_refuses_a_streaming_window(baseline) -> None:
     policy = Sb3Policy.load(out / "groups" / GROUP / "model.zip", GROUP, params)
     with pytest.raises(ValueError, match="paper's window"):
         evaluate_policy(policy, GROUP, episodes=5, seed=0, params=params, lead=0.15)
+
+
+def test_reproduce_with_sb3_adds_the_column_on_the_same_test_balls(baseline, tmp_path) -> None:
+    """``reproduce --with-sb3`` scores the same model as ``spinback sb3`` of the same seed and
+    budget: its row equals the baseline command's, beside the study's own policies."""
+    out, _ = baseline
+    cfg = tmp_path / "train.json"
+    cfg.write_text(json.dumps(TINY_TRAIN))
+    study = tmp_path / "study"
+    args = ["reproduce", "--out", str(study), "--groups", GROUP, "--episodes", "200"]
+    args += ["--test-episodes", "50", "--seed", "2", "--train-config", str(cfg)]
+    args += ["--with-sb3", "--no-paper-setup", "--no-streaming"]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    data = json.loads((study / "results.json").read_text())
+    rows = {r["policy"]: r for r in data["results"]}
+    assert {"drl", "traditional", "fit", "oracle", "sb3-td3"} <= set(rows)
+    (alone,) = json.loads((out / "results.json").read_text())["results"]
+    for key in ("eta", "landing_error_median_all_m", "failures"):
+        assert rows["sb3-td3"][key] == alone[key], key
+    assert "sb3-td3" in (study / "report.md").read_text()

@@ -93,7 +93,15 @@ def main(
         typer.Option(
             "--streaming/--no-streaming", help="Add the streaming section and the lead curve."
         ),
-    ] = StudyConfig.paper_setup,
+    ] = True,
+    with_sb3: Annotated[
+        bool,
+        typer.Option(
+            "--with-sb3",
+            help="Add Stable-Baselines3 TD3 on the racket action per group (same episodes, "
+            "same test balls) as the sb3-td3 column; needs the [baselines] extra.",
+        ),
+    ] = False,
 ) -> None:
     """Train the DRL policy per group, evaluate drl / traditional / fit / oracle, report."""
     check_run_folder(out)
@@ -106,6 +114,7 @@ def main(
             seed=seed,
             seeds=_seed_list(seed, seeds, n_seeds),
             paper_setup=paper_setup,
+            with_sb3=with_sb3,
             train_overrides=overrides,
             stream_lead=lead if streaming else None,
             lead_curve=StudyConfig.lead_curve if streaming else (),

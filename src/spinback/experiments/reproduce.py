@@ -117,6 +117,9 @@ class StudyConfig:
             ``seed`` is ``seeds[0]``.
         paper_setup: also evaluate every policy in the paper's set-up (the parabolic plan)
             and train its DRL policy (:func:`paper_setup_train_config`).
+        with_sb3: also train Stable-Baselines3's TD3 on the racket action with the same
+            budget of episodes and score it as ``sb3-td3`` on the same test balls (spinback's
+            set-up; :mod:`spinback.experiments.sb3_baseline`, the ``[baselines]`` extra).
         train_overrides: fields of :class:`spinback.learning.config.TrainConfig` to change
             from its defaults (e.g. a smaller encoder pre-training), the same for every group;
             ``group``, ``episodes`` and ``seed`` come from the study.
@@ -140,6 +143,7 @@ class StudyConfig:
     lead_curve_episodes: int | None = None
     seeds: tuple[int, ...] = ()
     paper_setup: bool = True
+    with_sb3: bool = False
 
     def __post_init__(self) -> None:
         if not self.groups:
@@ -352,6 +356,10 @@ def _study_group(
             group_dir, group, seed, base, config, params, progress, _label(group, seed, config)
         )
     }
+    if config.with_sb3:
+        parts["spinback"] = _with_sb3(
+            parts["spinback"], group_dir / "sb3", group, seed, config, params
+        )
     if config.paper_setup:
         ours = parts["spinback"]
         # The traditional policy already deploys through the paper's module: same balls,
@@ -374,6 +382,28 @@ def _study_group(
             reuse=reuse,
         )
     return parts
+
+
+def _with_sb3(
+    part: _Part, folder: Path, group: str, seed: int, config: StudyConfig, params: BallParams
+) -> _Part:
+    """``part`` with the TD3 baseline of its group and seed trained (or loaded) and added."""
+    from spinback.experiments.sb3_baseline import POLICY_NAME, Sb3Config, sb3_group
+
+    baseline = Sb3Config(
+        groups=(group,),
+        episodes=config.episodes,
+        test_episodes=config.test_episodes,
+        seed=seed,
+        train_overrides=config.train_overrides,
+    )
+    result, errors, training_time = sb3_group(folder, group, baseline, params)
+    return _Part(
+        [*part.results, result],
+        {**part.errors, POLICY_NAME: errors},
+        part.training_time + training_time,
+        part.planners,  # TD3 commands the racket itself: no planner
+    )
 
 
 def _study_stream(
