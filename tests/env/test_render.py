@@ -99,9 +99,10 @@ def test_vector_env_renders_each_sub_env() -> None:
 def test_record_video(tmp_path: Path) -> None:
     from gymnasium.wrappers import RecordVideo
 
+    videos = tmp_path / "videos"  # a new folder: RecordVideo warns about an existing one
     env = RecordVideo(
         gym.make("spinback/ReturnBall-v0", render_mode="rgb_array"),
-        str(tmp_path),
+        str(videos),
         episode_trigger=lambda i: True,
         disable_logger=True,
     )
@@ -109,4 +110,5 @@ def test_record_video(tmp_path: Path) -> None:
         env.reset(seed=seed)
         env.step(env.action_space.sample())
     env.close()
-    assert len(list(tmp_path.glob("*.mp4"))) == 2
+    assert len(list(videos.glob("*.mp4"))) == 2
+    assert all(p.stat().st_size > 1000 for p in videos.glob("*.mp4"))
