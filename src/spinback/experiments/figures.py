@@ -1,4 +1,4 @@
-"""Every figure of the two studies, drawn as PNG files.
+"""Every figure of the two studies, drawn as PNG (300 dpi) and PDF files.
 
 The simulation study (:mod:`spinback.experiments.reproduce`): the moving reward during training
 (the paper's Figs. 4 and 7), histograms of landing and net-height errors (Figs. 5, 8) and of
@@ -34,16 +34,45 @@ __all__ = [
     "figure_training",
 ]
 
+#: Okabe and Ito's colour-blind-safe palette (Okabe & Ito 2008, "Color Universal Design"); it
+#: keeps red and green apart, which the common palettes do not.
+OKABE_ITO = {
+    "orange": "#E69F00",
+    "sky blue": "#56B4E9",
+    "bluish green": "#009E73",
+    "yellow": "#F0E442",
+    "blue": "#0072B2",
+    "vermillion": "#D55E00",
+    "reddish purple": "#CC79A7",
+    "black": "#000000",
+}
 #: Colours of the simulation study's policies (a policy not named takes the colour cycle's).
-_COLOURS = {"drl": "tab:blue", "traditional": "tab:red", "fit": "tab:green", "oracle": "black"}
+_COLOURS = {
+    "drl": OKABE_ITO["blue"],
+    "traditional": OKABE_ITO["vermillion"],
+    "fit": OKABE_ITO["bluish green"],
+    "stream-fit": OKABE_ITO["orange"],
+    "sb3-td3": OKABE_ITO["reddish purple"],
+    "oracle": OKABE_ITO["black"],
+}
 #: Colours of the real-world study's policies in its own figures (grey when not named).
 _REAL_COLOURS = {
-    "traditional": "tab:red",
-    "drl-sim": "tab:orange",
-    "drl-finetuned": "tab:blue",
-    "fit": "tab:green",
-    "oracle": "black",
+    "traditional": OKABE_ITO["vermillion"],
+    "drl-sim": OKABE_ITO["orange"],
+    "drl-finetuned": OKABE_ITO["blue"],
+    "drl-parabolic": OKABE_ITO["sky blue"],
+    "fit": OKABE_ITO["bluish green"],
+    "oracle": OKABE_ITO["black"],
 }
+#: dpi of the PNG files (print quality; a PDF of every figure is written beside it).
+PNG_DPI = 300
+
+
+def _save(fig: Figure, path: Path) -> None:
+    """Write ``fig`` to ``path`` (PNG, :data:`PNG_DPI`) and to the same name with ``.pdf``."""
+    path = Path(path)
+    fig.savefig(path, dpi=PNG_DPI)
+    fig.savefig(path.with_suffix(".pdf"))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -69,7 +98,7 @@ def figure_training(curves: Mapping[str, tuple[np.ndarray, np.ndarray]], path: P
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
 
 
 def figure_lead_curve(
@@ -94,7 +123,7 @@ def figure_lead_curve(
     )
     fig = Figure(figsize=(9, 3.6))
     left, right = fig.subplots(1, 2)
-    left.plot(lead * 1e3, median * 1e3, "o-", color="tab:green", label="stream-fit")
+    left.plot(lead * 1e3, median * 1e3, "o-", color=_COLOURS["stream-fit"], label="stream-fit")
     if limit_m is not None:
         left.plot([150.0], [limit_m * 1e3], "kx", ms=8, label="estimation limit (150 ms)")
     left.set_yscale("log")
@@ -115,7 +144,7 @@ def figure_lead_curve(
         f"{1e3 * curve[0]['camera_interval_s']:.0f} ms"
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
 
 
 def figure_replay(
@@ -138,7 +167,7 @@ def figure_replay(
     fig = Figure(figsize=(7, 4))
     ax = fig.subplots()
     for j, name in enumerate(names):
-        colour = f"C{j}"
+        colour = list(OKABE_ITO.values())[j % (len(OKABE_ITO) - 1)]
         rows = [curve[x].get(name, (None, None, 0)) for x in leads]
         median = np.array([np.nan if r[0] is None else r[0] for r in rows], dtype=float)
         p95 = np.array([np.nan if r[1] is None else r[1] for r in rows], dtype=float)
@@ -155,7 +184,7 @@ def figure_replay(
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
 
 
 def _hist_rows(
@@ -205,11 +234,11 @@ def _hist_rows(
             if data:
                 ax.set_yscale("log")  # the oracle is a spike at 0: a log axis keeps the rest
             ax.tick_params(labelsize=7)
-            if i == 0 and j == 0 and data:
-                ax.legend(fontsize=7)
+            if data:
+                ax.legend(fontsize=7)  # one per panel: a policy can be missing from one
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    _save(fig, path)
 
 
 def figure_errors(
@@ -313,7 +342,7 @@ def figure_deviations(errors: Mapping[str, EpisodeErrors], path: Path) -> None:
         fontsize=9,
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    _save(fig, path)
 
 
 def figure_learning_curve(
@@ -330,7 +359,9 @@ def figure_learning_curve(
     strokes = [r["strokes"] for r in curve]
     fig = Figure(figsize=(7, 4))
     ax = fig.subplots()
-    ax.plot(strokes, [100 * r["eta"] for r in curve], "o-", color="tab:blue", label="drl test η")
+    ax.plot(
+        strokes, [100 * r["eta"] for r in curve], "o-", color=OKABE_ITO["blue"], label="drl test η"
+    )
     played = [(r["strokes"], r["batch_success"]) for r in curve if r["batch_success"] is not None]
     if played:
         xs, ys = zip(*played, strict=True)
@@ -338,7 +369,7 @@ def figure_learning_curve(
             xs,
             [100 * y for y in ys],
             "x:",
-            color="tab:blue",
+            color=OKABE_ITO["blue"],
             alpha=0.6,
             label="success of the round's exploring strokes",
         )
@@ -348,7 +379,11 @@ def figure_learning_curve(
         100 * TARGET_ETA, ls="-", lw=0.8, color="grey", label=f"target {100 * TARGET_ETA:.0f} %"
     )
     ax.axhline(
-        100 * PAPER_REAL["drl"]["eta"], ls="-.", lw=0.8, color="purple", label="paper DRL 71.9 %"
+        100 * PAPER_REAL["drl"]["eta"],
+        ls="-.",
+        lw=0.8,
+        color=OKABE_ITO["reddish purple"],
+        label=f"paper DRL {100 * PAPER_REAL['drl']['eta']:.1f} %",
     )
     ax.set_xlabel("real strokes used for fine-training")
     ax.set_ylabel("η, %")
@@ -357,7 +392,7 @@ def figure_learning_curve(
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -406,8 +441,9 @@ def figure_sweep(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
         ax.set_ylim(bottom=0.0)  # an interval of a few seeds may reach below 0
         ax.set_title(f"{title}: mean over seeds ± 95 % CI", fontsize=10)
         ax.grid(axis="y", alpha=0.3)
-    axes[0].legend(fontsize=8, ncol=len(policies))
+    for ax in axes:
+        ax.legend(fontsize=8, ncol=len(policies))
     axes[1].set_xticks(x, groups)
     axes[1].set_xlabel("group")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
