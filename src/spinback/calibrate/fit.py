@@ -45,6 +45,7 @@ from numpy.typing import NDArray
 
 if TYPE_CHECKING:
     import scipy.sparse as sp
+    from scipy.optimize import OptimizeResult
 
 from spinback.calibrate.model import simulate_at
 from spinback.control.estimate import fit_flight_state
@@ -592,7 +593,7 @@ def _warm_start(theta: FloatArray, prob: _Problem, start: Calibration) -> None:
             theta[prob.i_spin + 3 * g : prob.i_spin + 3 * g + 3] = start.spins[prob.spin_of == g][0]
 
 
-def _solve(prob: _Problem, theta: FloatArray, lo: FloatArray, hi: FloatArray):  # type: ignore[no-untyped-def]
+def _solve(prob: _Problem, theta: FloatArray, lo: FloatArray, hi: FloatArray) -> OptimizeResult:
     from scipy.optimize import least_squares  # scipy only when calibrating
 
     return least_squares(
@@ -607,7 +608,7 @@ def _solve(prob: _Problem, theta: FloatArray, lo: FloatArray, hi: FloatArray):  
     )
 
 
-def _result(prob: _Problem, sol, n_out: int) -> Calibration:  # type: ignore[no-untyped-def]
+def _result(prob: _Problem, sol: OptimizeResult, n_out: int) -> Calibration:
     theta = sol.x
     jac = prob.jacobian(theta)
     info = (jac.T @ jac).toarray()

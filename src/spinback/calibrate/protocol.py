@@ -46,7 +46,7 @@ percentile-bootstrap 95 % intervals over the recordings (:func:`bootstrap_ci`).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -57,7 +57,7 @@ from spinback.calibrate.model import RECORDED_TABLE
 from spinback.calibrate.models import DEFAULT_MODELS, calibrate_models, candidate
 from spinback.calibrate.predict import constant_velocity_xy, predict_flight, spin_prior
 from spinback.calibrate.validate import BouncePredictor
-from spinback.data import Trajectory, find_bounces
+from spinback.data import Bounce, Trajectory, find_bounces
 from spinback.physics import BallParams
 
 __all__ = [
@@ -297,7 +297,7 @@ def blocked_splits(
     return out
 
 
-def _truth(tr: Trajectory, t_last: float, r: float):  # type: ignore[no-untyped-def]
+def _truth(tr: Trajectory, t_last: float, r: float) -> Bounce | None:
     later = [b for b in find_bounces(tr.t, tr.positions, contact_z=r) if b.t > t_last]
     return later[0] if later else None
 
@@ -347,7 +347,7 @@ def _physics_xy(
     return pred.bounce_xy
 
 
-def _error(xy: FloatArray | None, truth) -> float | None:  # type: ignore[no-untyped-def]
+def _error(xy: FloatArray | None, truth: Bounce) -> float | None:
     return None if xy is None else float(np.linalg.norm(xy - truth.position[:2]))
 
 
@@ -483,7 +483,15 @@ def run_protocol(
     )
 
 
-def _prediction(split: Split, method: str, lead: str, tr: Trajectory, n: int, truth, xy):  # type: ignore[no-untyped-def]
+def _prediction(
+    split: Split,
+    method: str,
+    lead: str,
+    tr: Trajectory,
+    n: int,
+    truth: Bounce,
+    xy: FloatArray | None,
+) -> Prediction:
     return Prediction(
         split=split.name,
         kind=split.kind,
@@ -558,14 +566,15 @@ def _predict_split(
     return out
 
 
-def _predict(  # type: ignore[no-untyped-def]
+def _predict(
     method: str,
     tr: Trajectory,
     n: int,
-    truth,
+    truth: Bounce,
     setups: Mapping[str, tuple[BallParams, _Prior | None, bool]],
     per_class: Mapping[str, tuple[BallParams, _Prior]] | None,
 ) -> FloatArray | None:
+    prior: _Prior | None
     if method == "constant_velocity":
         return constant_velocity_xy(tr, n, truth.t)
     if method == "per_class":
@@ -577,8 +586,12 @@ def _predict(  # type: ignore[no-untyped-def]
 
 
 def bootstrap_ci(
-    values: NDArray[np.float64], stat, n_boot: int = 2000, seed: int = 0, level: float = 0.95
-) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    values: NDArray[np.float64],
+    stat: Callable[[NDArray[np.float64]], float],
+    n_boot: int = 2000,
+    seed: int = 0,
+    level: float = 0.95,
+) -> tuple[float, float]:
     """Percentile-bootstrap interval of ``stat(values)`` over resampled values."""
     rng = np.random.default_rng(seed)
     idx = rng.integers(0, values.size, size=(n_boot, values.size))

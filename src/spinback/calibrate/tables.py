@@ -9,6 +9,7 @@ candidate on each whole data set beside Table 1 and the published values.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TypedDict
 
 from spinback.calibrate.fit import Calibration
 from spinback.calibrate.protocol import LATE_METHODS, PUBLISHED, GroupStats, ProtocolReport
@@ -36,6 +37,14 @@ PUBLISHED_TEXT = {
 }
 
 
+class _Where(TypedDict, total=False):
+    """A selector of predictions (attributes of :class:`~spinback.calibrate.Prediction`)."""
+
+    kind: str
+    dataset: str
+    split: str
+
+
 def _cell(st: GroupStats) -> str:
     if st.median_mm is None or st.p95_mm is None:
         return "—"
@@ -49,11 +58,11 @@ def _cell(st: GroupStats) -> str:
     return f"{med} / {p95}{fail}"
 
 
-def _rows(report: ProtocolReport, kind: str) -> list[tuple[str, dict[str, str]]]:
+def _rows(report: ProtocolReport, kind: str) -> list[tuple[str, _Where]]:
     """(row name, selector) rows of one kind: each data set pooled, then each split."""
     splits = [name for name, info in report.splits.items() if info[0] == kind]
     datasets = list(dict.fromkeys(report.splits[name][1] for name in splits))
-    rows: list[tuple[str, dict[str, str]]] = []
+    rows: list[tuple[str, _Where]] = []
     for ds in datasets:
         mine = [name for name in splits if report.splits[name][1] == ds]
         if len(mine) > 1:

@@ -42,7 +42,14 @@ from numpy.typing import NDArray
 from spinback.calibrate.fit import Calibration, CalibrationConfig, calibrate
 from spinback.calibrate.model import RECORDED_TABLE
 from spinback.calibrate.predict import constant_velocity_xy, predict_flight, spin_prior
-from spinback.data import FIXTURES, FrameTransform, Trajectory, find_bounces, load_trajectories
+from spinback.data import (
+    FIXTURES,
+    Bounce,
+    FrameTransform,
+    Trajectory,
+    find_bounces,
+    load_trajectories,
+)
 from spinback.physics import BallParams
 
 FloatArray = NDArray[np.float64]
@@ -143,7 +150,7 @@ def split_alternating(
     return cal, test
 
 
-def _truth(tr: Trajectory, points: int, r: float):  # type: ignore[no-untyped-def]
+def _truth(tr: Trajectory, points: int, r: float) -> Bounce | None:
     if len(tr) <= points:
         return None
     t_last = tr.t[points - 1]

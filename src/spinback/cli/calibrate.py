@@ -31,7 +31,7 @@ from spinback.cli._common import (
     load_params,
     write_json,
 )
-from spinback.data import DataError, load_trajectories
+from spinback.data import DataError, Trajectory, load_trajectories
 from spinback.physics import BallParams
 
 _PUBLISHED = {"C_d": "≈ 0.47", "k_m": "0.0076-0.0081", "e_n": "0.88-0.93"}
@@ -112,8 +112,14 @@ def main(
     console.print(f"parameters written to {out}")
 
 
-def _choose(  # type: ignore[no-untyped-def]
-    trajs, base: BallParams, model: str, models: str, spin: str, noise_mm: float, points: int
+def _choose(
+    trajs: list[Trajectory],
+    base: BallParams,
+    model: str,
+    models: str,
+    spin: str,
+    noise_mm: float,
+    points: int,
 ) -> tuple[Calibration, dict[str, object]]:
     names = [m.strip() for m in models.split(",") if m.strip()]
     if model != "auto" and model not in names:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, TypeGuard
 
 import typer
 
@@ -57,7 +57,7 @@ def _label_prior(path: Path | None, label: str | None) -> tuple[list[float] | No
     return mean, std
 
 
-def _three_numbers(x: object) -> bool:
+def _three_numbers(x: object) -> TypeGuard[list[float]]:
     return (
         isinstance(x, list)
         and len(x) == 3

@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.progress import TaskID
 
 from spinback.cli._common import (
     check_run_folder,
@@ -119,7 +120,7 @@ def main(
         overall = bar.add_task(
             "groups" if parts == len(config.groups) else "seeds × groups", total=parts
         )
-        tasks: dict[str, int] = {}
+        tasks: dict[str, TaskID] = {}
 
         def progress(event: str, group: str, done: int, total: int) -> None:
             if group not in tasks:

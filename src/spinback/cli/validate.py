@@ -90,7 +90,7 @@ def main(
     check_output(markdown, "--markdown", [*(data or []), params, json_out])
     if data is None and (units is not None or frame is not None):
         raise typer.BadParameter("--units and --frame describe --data files; give --data too")
-    lab = {"units": lab_units(units), "frame": lab_frame(frame)}
+    lab_u, lab_f = lab_units(units), lab_frame(frame)
     base = load_params(params)
     names = tuple(m.strip() for m in models.split(",") if m.strip())
     kinds = tuple(k.strip() for k in splits.split(",") if k.strip())
@@ -112,7 +112,7 @@ def main(
         )
     try:
         report = run_protocol(
-            load_datasets(data, **lab),
+            load_datasets(data, units=lab_u, frame=lab_f),
             points=points,
             base=base,
             config=CalibrationConfig(),

@@ -220,7 +220,7 @@ class RealtimeBuffers(NamedTuple):
 
 
 @_jit
-def _lu_solve(a, b, n, x, lu):  # type: ignore[no-untyped-def]
+def _lu_solve(a, b, n, x, lu):
     """x = a⁻¹ b for one n×n system by Gaussian elimination with partial pivoting.
 
     ``a`` is left as it is (``lu`` (n, n) holds the factors); a zero pivot gives non-finite x,
@@ -255,7 +255,7 @@ def _lu_solve(a, b, n, x, lu):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _jacobi(a, n, s):  # type: ignore[no-untyped-def]
+def _jacobi(a, n, s):
     """s = 1/√diag(a) (1 where the diagonal is not positive): ``estimate._jacobi_scale``."""
     for i in range(n):
         d = a[i, i]
@@ -263,7 +263,7 @@ def _jacobi(a, n, s):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _inverse9(a, out, unit, lu, s, col, x):  # type: ignore[no-untyped-def]
+def _inverse9(a, out, unit, lu, s, col, x):
     """out = a⁻¹ for a symmetric 9×9 a, Jacobi-scaled, 1e-14 jitter (``estimate._inverse``)."""
     _jacobi(a, 9, s)
     for i in range(9):
@@ -279,7 +279,7 @@ def _inverse9(a, out, unit, lu, s, col, x):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _solve_damped(jtj, g, lam, step, unit, lu, s, rhs, x):  # type: ignore[no-untyped-def]
+def _solve_damped(jtj, g, lam, step, unit, lu, s, rhs, x):
     """The Marquardt step −(JᵀJ + λ diag JᵀJ)⁻¹ g in scaled form (``estimate._solve_damped``)."""
     _jacobi(jtj, 9, s)
     for i in range(9):
@@ -298,7 +298,7 @@ def _solve_damped(jtj, g, lam, step, unit, lu, s, rhs, x):  # type: ignore[no-un
 
 
 @_jit
-def _fly(m, c, stop_on_table, dt, n_steps, n_record, fs, ob, oi, rec):  # type: ignore[no-untyped-def]
+def _fly(m, c, stop_on_table, dt, n_steps, n_record, fs, ob, oi, rec):
     """The first m states of ``fs`` flown as ``fly`` would (outputs zeroed first).
 
     A few balls go one at a time through the kernel's scalar loop (``fly_one``), a batch
@@ -318,7 +318,7 @@ def _fly(m, c, stop_on_table, dt, n_steps, n_record, fs, ob, oi, rec):  # type: 
 
 
 @_jit
-def _on_grid(frames, used, span, obs_dt):  # type: ignore[no-untyped-def]
+def _on_grid(frames, used, span, obs_dt):
     """Every frame in the fit up to ``span`` is stamped k·obs_dt (``estimate._grid_columns``)."""
     for k in range(span + 1):
         if used[k]:
@@ -329,7 +329,7 @@ def _on_grid(frames, used, span, obs_dt):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _last_used(used, span):  # type: ignore[no-untyped-def]
+def _last_used(used, span):
     for k in range(span, -1, -1):
         if used[k]:
             return k
@@ -337,7 +337,7 @@ def _last_used(used, span):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _model(row, m, frames, span, grid, cf, c, b):  # type: ignore[no-untyped-def]
+def _model(row, m, frames, span, grid, cf, c, b):
     """Model positions of the m states ``b.fl_state[row:row+m]`` at frames 0..span →
     ``b.pos[row:row+m]``, and each flight's lowest modelled z → ``b.zmin``.
 
@@ -386,7 +386,7 @@ def _model(row, m, frames, span, grid, cf, c, b):  # type: ignore[no-untyped-def
 
 
 @_jit
-def _clip(theta, cf):  # type: ignore[no-untyped-def]
+def _clip(theta, cf):
     """The state kept where the flight model is defined (``estimate._clip``), in place."""
     vmax, wmax = cf[CF_MAX_SPEED], cf[CF_MAX_SPIN]
     for j in range(3):
@@ -396,7 +396,7 @@ def _clip(theta, cf):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _cost(row, frames, used, span, theta, cf, pos):  # type: ignore[no-untyped-def]
+def _cost(row, frames, used, span, theta, cf, pos):
     """½ Σ weighted residual² of the model positions ``pos[row]`` plus the spin prior."""
     total = 0.0
     for k in range(span + 1):
@@ -412,7 +412,7 @@ def _cost(row, frames, used, span, theta, cf, pos):  # type: ignore[no-untyped-d
 
 
 @_jit
-def _evaluate(row, theta, frames, used, span, grid, cf, c, b):  # type: ignore[no-untyped-def]
+def _evaluate(row, theta, frames, used, span, grid, cf, c, b):
     """The cost at θ; its model positions go to ``b.pos[row]``."""
     for j in range(9):
         b.fl_state[row, j] = theta[j]
@@ -421,7 +421,7 @@ def _evaluate(row, theta, frames, used, span, grid, cf, c, b):  # type: ignore[n
 
 
 @_jit
-def _load_perturbed(fs, theta):  # type: ignore[no-untyped-def]
+def _load_perturbed(fs, theta):
     """Rows of ``fs``: θ (row 0) and θ + one forward-difference step per parameter (rows
     :func:`_fd_row`)."""
     for i in range(_N_FLIGHTS):
@@ -432,14 +432,14 @@ def _load_perturbed(fs, theta):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _fd_row(j):  # type: ignore[no-untyped-def]
+def _fd_row(j):
     """The flight row of the perturbation of θ_j: v and ω (j = 3..8) in rows 1..6, p (j = 0..2)
     in rows 7..9, so that the flights without the p₀ columns are one block of 7."""
     return j - 2 if j >= 3 else j + 7
 
 
 @_jit
-def _jacobian(theta, frames, used, span, grid, cf, c, b, near_hint):  # type: ignore[no-untyped-def]
+def _jacobian(theta, frames, used, span, grid, cf, c, b, near_hint):
     """Model at θ (``b.pos[0]``) and the weighted Jacobian of the residuals in ``b.jac``.
 
     Forward differences with the batched fit's steps, in one kernel call. The p₀ columns are
@@ -466,7 +466,7 @@ def _jacobian(theta, frames, used, span, grid, cf, c, b, near_hint):  # type: ig
 
 
 @_jit
-def _normal_equations(frames, used, span, theta, cf, b, jtj, g):  # type: ignore[no-untyped-def]
+def _normal_equations(frames, used, span, theta, cf, b, jtj, g):
     """JᵀJ (9, 9) and the gradient Jᵀr (9,) from ``b.jac`` and the residuals at ``b.pos[0]``."""
     jac, pos = b.jac, b.pos
     for i in range(9):
@@ -493,7 +493,7 @@ def _normal_equations(frames, used, span, theta, cf, b, jtj, g):  # type: ignore
 
 
 @_jit
-def _keep_trial(span, b):  # type: ignore[no-untyped-def]
+def _keep_trial(span, b):
     """The trial flight (row 1) becomes θ's (row 0): positions, lowest z, end state."""
     for k in range(span + 1):
         for a in range(3):
@@ -506,7 +506,7 @@ def _keep_trial(span, b):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _lm(theta, cost, lam, iterations, trials, jac_ready, frames, used, span, grid, cf, c, b):  # type: ignore[no-untyped-def]
+def _lm(theta, cost, lam, iterations, trials, jac_ready, frames, used, span, grid, cf, c, b):
     """Up to ``iterations`` Levenberg-Marquardt iterations from θ (in place, clipped first).
 
     The iteration of ``estimate._levenberg_marquardt`` for one ball, with at most ``trials``
@@ -577,7 +577,7 @@ def _lm(theta, cost, lam, iterations, trials, jac_ready, frames, used, span, gri
 
 
 @_jit
-def _initial_guess(frames, used, span, cf, theta, sc):  # type: ignore[no-untyped-def]
+def _initial_guess(frames, used, span, cf, theta, sc):
     """θ from a quadratic fit in t per axis, with the spin that explains its curvature
     (``estimate._initial_guess``)."""
     gram = sc[0:9].reshape((3, 3))
@@ -635,7 +635,7 @@ def _initial_guess(frames, used, span, cf, theta, sc):  # type: ignore[no-untype
 
 
 @_jit
-def _gate(frames, used, span, grid, theta, state, cf, c_fit, b):  # type: ignore[no-untyped-def]
+def _gate(frames, used, span, grid, theta, state, cf, c_fit, b):
     """Compare the new frame ``span`` with the prediction of θ (a fit of the earlier frames).
 
     Its Mahalanobis distance under the position noise plus the prediction's own uncertainty
@@ -677,7 +677,7 @@ def _gate(frames, used, span, grid, theta, state, cf, c_fit, b):  # type: ignore
 
 
 @_jit
-def _count(used, n):  # type: ignore[no-untyped-def]
+def _count(used, n):
     total = 0
     for k in range(n):
         total += used[k]
@@ -685,7 +685,7 @@ def _count(used, n):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _vy(frames, used, span, b):  # type: ignore[no-untyped-def]
+def _vy(frames, used, span, b):
     """v_y of θ's model (row 0) between the last two frames in the fit."""
     last = _last_used(used, span)
     prev = _last_used(used, last - 1) if last > 0 else -1
@@ -695,7 +695,7 @@ def _vy(frames, used, span, b):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def frame_step(frames, used, n, fitted, theta, state, cf, c_fit, c_hit, b, iterations):  # type: ignore[no-untyped-def]
+def frame_step(frames, used, n, fitted, theta, state, cf, c_fit, c_hit, b, iterations):
     """Take frame n − 1 into the running fit: gate it, improve θ, fly θ to the hitting plane.
 
     With a fit (``fitted``) the new frame is gated (:func:`_gate`), then θ gets
@@ -758,7 +758,7 @@ def frame_step(frames, used, n, fitted, theta, state, cf, c_fit, c_hit, b, itera
 
 
 @_jit
-def hit_flight(theta, cf, c_hit, b):  # type: ignore[no-untyped-def]
+def hit_flight(theta, cf, c_hit, b):
     """Fly θ from the first frame through the bounce to the hitting plane: (status, t end).
 
     The end state is left in ``b.fl_ob[0]`` (``b.pos`` is not touched).
@@ -772,7 +772,7 @@ def hit_flight(theta, cf, c_hit, b):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _continue(theta, m, cf, c_hit, b, t_seen):  # type: ignore[no-untyped-def]
+def _continue(theta, m, cf, c_hit, b, t_seen):
     """The flights of rows 0..m−1 (θ and its perturbations, flown over the frames on the fit's
     table) continued to the hitting plane on the real table: (status, t end) of row 0.
 
@@ -848,7 +848,7 @@ def _continue(theta, m, cf, c_hit, b, t_seen):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _hit_covariance(theta, cf, c_hit, b):  # type: ignore[no-untyped-def]
+def _hit_covariance(theta, cf, c_hit, b):
     """Σ_hit = J Σ_θ Jᵀ of the hit (t, p, v, ω) by forward differences (``_hit_covariance``),
     from the ends of θ's flight (row 0) and its 9 perturbations (rows 1..9) at the plane.
 
@@ -884,7 +884,7 @@ def _hit_covariance(theta, cf, c_hit, b):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _outliers(frames, used, span, cf, b):  # type: ignore[no-untyped-def]
+def _outliers(frames, used, span, cf, b):
     """Drop the frames beyond ``cf[CF_OUTLIER]`` robust σ of the residuals at ``b.pos[0]``.
 
     The rule of ``estimate._fit_chunk``: per axis the scale is 1.4826 × the median |residual|/σ
@@ -927,7 +927,7 @@ def _outliers(frames, used, span, cf, b):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _decide(frames, used, n, theta, cost, jac_ready, robust, cf, c_fit, c_hit, b):  # type: ignore[no-untyped-def]
+def _decide(frames, used, n, theta, cost, jac_ready, robust, cf, c_fit, c_hit, b):
     """The fit of a decision and its hit (see :func:`decide_fit`); ``cost``/``jac_ready`` as
     :func:`_lm` takes them; ``robust``: apply the outlier rule."""
     span = n - 1  # the flights reach the newest frame even if it left the fit: same numbers
@@ -989,7 +989,7 @@ def _decide(frames, used, n, theta, cost, jac_ready, robust, cf, c_fit, c_hit, b
 
 
 @_jit
-def decide_fit(frames, used, n, theta, robust, cf, c_fit, c_hit, b):  # type: ignore[no-untyped-def]
+def decide_fit(frames, used, n, theta, robust, cf, c_fit, c_hit, b):
     """The fit of a decision and its hit: converge θ, drop outliers, fly to the plane.
 
     From the running θ (the warm start): Levenberg-Marquardt to convergence with fresh
@@ -1005,7 +1005,7 @@ def decide_fit(frames, used, n, theta, robust, cf, c_fit, c_hit, b):  # type: ig
 
 
 @_jit
-def decide_frame(frames, used, n, fitted, theta, state, cf, c_fit, c_hit, cp, c_plan, b, plan):  # type: ignore[no-untyped-def]
+def decide_frame(frames, used, n, fitted, theta, state, cf, c_fit, c_hit, cp, c_plan, b, plan):
     """A decision at the new frame n − 1: gate it, then :func:`decide_fit` (starting from the
     gate's Jacobian) and, with ``plan``, for a fit that reaches the plane,
     :func:`plan_stroke_one` (without: another policy plans, the fit gives the uncertainty).
@@ -1033,7 +1033,7 @@ def decide_frame(frames, used, n, fitted, theta, state, cf, c_fit, c_hit, cp, c_
 
 
 @_jit
-def rereference(theta, steps, cf, c_fit, b):  # type: ignore[no-untyped-def]
+def rereference(theta, steps, cf, c_fit, b):
     """Move the fitted state ``steps`` model steps later (a sliding window's new first frame).
 
     θ and its 9 perturbations are flown on the fit's table; θ becomes the state there and
@@ -1078,12 +1078,12 @@ def rereference(theta, steps, cf, c_fit, b):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _cross(a0, a1, a2, b0, b1, b2):  # type: ignore[no-untyped-def]
+def _cross(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
 @_jit
-def _racket(v0, w0, v1, cp, res):  # type: ignore[no-untyped-def]
+def _racket(v0, w0, v1, cp, res):
     """``solve_racket(solver="minnorm", w1_desired=0)`` for one ball → ``res`` (16,).
 
     ``res``: velocity (0:3), normal (3:6), α, β (6, 7), planned v₁ (8:11), residual spin
@@ -1149,7 +1149,7 @@ def _racket(v0, w0, v1, cp, res):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _vacuum_velocity(px, py, pz, ax, ay, ah, r, g):  # type: ignore[no-untyped-def]
+def _vacuum_velocity(px, py, pz, ax, ay, ah, r, g):
     """The drag-free launch from p through (0, ah) at y = 0 to (ax, ay) at z = r
     (``planner._vacuum_velocity`` with the net height): (vx, vy, vz, ok)."""
     d = ((pz - ah) / py - (r - ah) / ay) / (py - ay)
@@ -1168,7 +1168,7 @@ def _vacuum_velocity(px, py, pz, ax, ay, ah, r, g):  # type: ignore[no-untyped-d
 
 
 @_jit
-def _vacuum_aim(px, py, pz, vx, vy, vz, r, g):  # type: ignore[no-untyped-def]
+def _vacuum_aim(px, py, pz, vx, vy, vz, r, g):
     """Where the drag-free flight of v lands and its height at y = 0 (``planner._vacuum_aim``)."""
     root = math.sqrt(vz * vz + 2.0 * g * (pz - r))
     t_land = (vz + root) / g
@@ -1183,7 +1183,7 @@ def _vacuum_aim(px, py, pz, vx, vy, vz, r, g):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _shots(m, p, aims, v0, w0, spin_fixed, w_fixed, cp, c_plan, b, ev):  # type: ignore[no-untyped-def]
+def _shots(m, p, aims, v0, w0, spin_fixed, w_fixed, cp, c_plan, b, ev):
     """Fly m shots from p aimed at ``aims[:m]`` (``planner._Shooter.evaluate``) → ``ev[:m]``.
 
     The spin in flight is the racket's residual spin for each launch velocity (``v0``, ``w0``
@@ -1246,12 +1246,12 @@ def _shots(m, p, aims, v0, w0, spin_fixed, w_fixed, cp, c_plan, b, ev):  # type:
 
 
 @_jit
-def _size(rx, ry, rz):  # type: ignore[no-untyped-def]
+def _size(rx, ry, rz):
     return max(math.hypot(rx, ry), abs(rz))
 
 
 @_jit
-def _shoot(p, v_init, v0, w0, spin_fixed, w_fixed, tol, max_iter, cp, c_plan, b, out):  # type: ignore[no-untyped-def]
+def _shoot(p, v_init, v0, w0, spin_fixed, w_fixed, tol, max_iter, cp, c_plan, b, out):
     """``planner.shoot`` with the net height, for one ball → ``out`` (12,): converged, v (3),
     landing (2), net_z, crossed, t, iterations."""
     r, g = cp[CP_R], cp[CP_G]
@@ -1344,7 +1344,7 @@ def _shoot(p, v_init, v0, w0, spin_fixed, w_fixed, tol, max_iter, cp, c_plan, b,
 
 
 @_jit
-def plan_stroke_one(p, v0, w0, cp, c_plan, b):  # type: ignore[no-untyped-def]
+def plan_stroke_one(p, v0, w0, cp, c_plan, b):
     """``plan_stroke(planner="aerodynamic", solver="minnorm")`` for one ball → ``b.command``.
 
     The starts of ``plan_aerodynamic`` (the parabola at the target, then aimed 0.4 and 0.8 m

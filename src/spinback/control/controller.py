@@ -71,7 +71,7 @@ import dataclasses
 import json
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Protocol, get_args, runtime_checkable
@@ -677,7 +677,7 @@ class StrokeController:
         self._b.theta[:] = 0.0
         self._state[:] = 0.0
 
-    def update(self, t: float, xyz: ArrayLike) -> Decision | None:
+    def update(self, t: float, xyz: Iterable[float]) -> Decision | None:
         """Take one detection; return a decision when one is due, else None.
 
         Args:
@@ -695,17 +695,21 @@ class StrokeController:
             t = float(t)
             x, y, z = (float(c) for c in xyz)
         except (TypeError, ValueError):
-            return self._drop("nonfinite")
+            self._drop("nonfinite")
+            return None
         if not (math.isfinite(t) and math.isfinite(x + y + z)):  # NaN and inf propagate
-            return self._drop("nonfinite")
+            self._drop("nonfinite")
+            return None
         if self._status in ("committed", "declined"):
             self._ignored += 1
             return None
         if t <= self._t_last:
-            return self._drop("time")
+            self._drop("time")
+            return None
         (x0, x1), (y0, y1), (z0, z1) = self._config.world_box
         if not (x0 <= x <= x1 and y0 <= y <= y1 and z0 <= z <= z1):
-            return self._drop("box")
+            self._drop("box")
+            return None
         return self._ingest(t, np.array((x, y, z)), start)
 
     # ----------------------------------------------------------------------------------------
@@ -894,7 +898,8 @@ class StrokeController:
         b = self._b
         c = self._c
         policy = self._policy
-        held = b.used[: self._n].copy()  # before the decision's own outlier rule
+        # The uint8 flags before the decision's own outlier rule; made bool below.
+        held: NDArray[Any] = b.used[: self._n].copy()
         self._due = True
         args = (c.cf, c.c_fit, c.c_hit, c.cp, c.c_plan, b)
         own = isinstance(policy, str)  # the compiled stream-fit plans; others plan themselves
@@ -948,7 +953,8 @@ class StrokeController:
             why = "the fit did not converge" if not conv else None
             if why is None:
                 why = f"does not reach the hitting plane ({_END[int(status)]})"
-            return self._no_command(why, final)
+            self._no_command(why, final)
+            return None
         else:
             res = b.command.copy()
             issue = np.array([int(res[14])], dtype=np.int8)
@@ -969,9 +975,8 @@ class StrokeController:
             hit_w = hit_state[None, rt.OUT_W : rt.OUT_W + 3]
         if not command.feasible[0]:
             issue_name = CommandIssue(int(command.issue[0])).name
-            return self._no_command(
-                f"cannot be returned within the robot's limits ({issue_name})", final
-            )
+            self._no_command(f"cannot be returned within the robot's limits ({issue_name})", final)
+            return None
         revision = 0 if self._decision is None else self._decision.revision + 1
         self._status = "committed" if final else "decided"
         frame_t = self._t0 + now
@@ -1102,7 +1107,7 @@ def _table(name: TableName) -> Table:
     return Table().without_net() if name == "net-free" else RECORDED_TABLE
 
 
-def _speed(p0: Sequence[float], t0: float, p1: Sequence[float], t1: float) -> float:
+def _speed(p0: Iterable[float], t0: float, p1: Iterable[float], t1: float) -> float:
     d = math.dist(p0, p1)
     return d / (t1 - t0) if t1 > t0 else math.inf
 

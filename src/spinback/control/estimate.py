@@ -180,7 +180,8 @@ class FitConfig:
                 nz).
             **changes: other fields to set.
         """
-        hw = tuple(float(x) * 1e-3 for x in noise_mm)
+        nx, ny, nz = (float(x) * 1e-3 for x in noise_mm)
+        hw = (nx, ny, nz)
         return cls(noise_halfwidth=hw, spin_range=float(spin_range), **changes)
 
     @classmethod

@@ -628,10 +628,16 @@ def plan_aerodynamic(
     iterations = np.zeros(n, dtype=np.int64)
     todo = np.arange(n)
     for attempt, start in enumerate(starts):
+
+        def spin_todo(
+            rows: NDArray[np.intp], v: FloatArray, todo: NDArray[np.intp] = todo
+        ) -> FloatArray:
+            return spin_of(todo[rows], v)
+
         shot = shoot(
             hit[todo],
             start[todo],
-            lambda rows, v, todo=todo: spin_of(todo[rows], v),
+            spin_todo,
             tgt[todo],
             params,
             net_height=z_n[todo],

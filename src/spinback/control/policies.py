@@ -171,7 +171,7 @@ class TraditionalPolicy:
     params: BallParams = field(default_factory=BallParams)
     fit: FitConfig = field(default_factory=FitConfig)
     planner: PlannerName = "parabolic"
-    spin: tuple[float, float, float] = tuple(TRADITIONAL_SPIN)  # type: ignore[assignment]
+    spin: tuple[float, float, float] = tuple(TRADITIONAL_SPIN)
     name: str = "traditional"
 
     def decide(self, request: StrokeRequest) -> StrokeDecision:

@@ -195,7 +195,11 @@ class StrokeDecision:
 class Policy(Protocol):
     """A batched stroke policy: oracle, traditional, fit, drl, ..."""
 
-    name: str
+    # Read-only, so that frozen dataclasses satisfy it.
+    @property
+    def name(self) -> str:
+        """The policy's name in results and reports."""
+        ...
 
     def decide(self, request: StrokeRequest) -> StrokeDecision:
         """Decide one stroke for each of the N balls of ``request``."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -156,7 +157,7 @@ class Trajectory:
         """t[-1] − t[0], s."""
         return float(self.t[-1] - self.t[0])
 
-    def rows(self, index: ArrayLike) -> Trajectory:
+    def rows(self, index: ArrayLike | slice) -> Trajectory:
         """The trajectory restricted to some rows (a slice, boolean mask or integer index)."""
         if isinstance(index, slice):
             idx = np.arange(len(self))[index]
@@ -176,7 +177,7 @@ class Trajectory:
             raise ValueError(f"n must be at least 1, got {n!r}")
         return self.rows(slice(0, n))
 
-    def replace(self, **changes: object) -> Trajectory:
+    def replace(self, **changes: Any) -> Trajectory:
         """A copy with some fields changed (validated like the original)."""
         return dataclasses.replace(self, **changes)
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
-from typing import Any, Literal, get_args
+from typing import Any, Literal, TypedDict, get_args
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -220,6 +220,17 @@ class TaskBatch:
         )
 
 
+class _Camera(TypedDict):
+    """The camera arguments shared by :func:`observe` and :func:`observe_stream`."""
+
+    params: BallParams
+    interval: float
+    noise_mm: ArrayLike
+    drop_prob: float
+    latency: float
+    substeps: int
+
+
 def tasks_from_serves(
     serves: ServeBatch,
     config: TaskConfig,
@@ -267,7 +278,7 @@ def tasks_from_serves(
         ).copy()
     if not (np.all(np.isfinite(tgt)) and np.all(np.isfinite(height))):
         raise ValueError("target and net_height must be finite")
-    camera = {
+    camera: _Camera = {
         "params": params,
         "interval": config.obs_interval,
         "noise_mm": parse_group(config.group).noise_mm,

@@ -179,7 +179,7 @@ def _setup(
     params: BallParams | None,
     render_mode: str | None,
     **options: Any,
-) -> tuple[EnvConfig, BallParams, spaces.Box, spaces.Box]:
+) -> tuple[EnvConfig, BallParams, spaces.Box[np.float32], spaces.Box[np.float32]]:
     """One (sub-)env's config, ball parameters, observation space and action space.
 
     Args:

@@ -58,7 +58,7 @@ def window_frames(task: TaskConfig) -> int:
     return k
 
 
-def observation_space(task: TaskConfig) -> spaces.Box:
+def observation_space(task: TaskConfig) -> spaces.Box[np.float32]:
     """The float32 Box of one observation (module docstring), finite bounds."""
     k = window_frames(task)
     if task.lead is None:

@@ -183,8 +183,8 @@ def _hist_rows(
     for i, g in enumerate(groups):
         for j, (label, unit) in enumerate(columns):
             ax = axes[i, j]
-            data = {p: values(errors[g][p], j) for p in policies if p in errors[g]}
-            data = {p: d for p, d in data.items() if d is not None and d.size}
+            found = {p: values(errors[g][p], j) for p in policies if p in errors[g]}
+            data = {p: d for p, d in found.items() if d is not None and d.size}
             if data:
                 lo, hi = np.percentile(np.concatenate(list(data.values())), [1, 99])
                 if hi <= lo:

@@ -62,8 +62,9 @@ class EpisodeErrors:
     def concatenate(cls, parts: list[EpisodeErrors]) -> EpisodeErrors:
         """Join the errors of consecutive batches of one evaluation."""
         spin = None
-        if parts and all(p.spin_error is not None for p in parts):
-            spin = np.concatenate([p.spin_error for p in parts])  # type: ignore[misc]
+        spins = [p.spin_error for p in parts if p.spin_error is not None]
+        if parts and len(spins) == len(parts):
+            spin = np.concatenate(spins)
         return cls(
             success=np.concatenate([p.success for p in parts]),
             failure=np.concatenate([p.failure for p in parts]),
@@ -76,7 +77,8 @@ class EpisodeErrors:
     def save(self, path: Path) -> None:
         """Write the arrays to an ``.npz`` file, atomically (read back with :meth:`load`)."""
         buf = io.BytesIO()
-        np.savez(buf, **self.to_arrays())
+        # numpy stubs: savez(**kwds) takes a str-keyed dict as if it could name allow_pickle.
+        np.savez(buf, **self.to_arrays())  # type: ignore[arg-type]
         atomic_write_bytes(path, buf.getvalue())
 
     @classmethod

@@ -253,7 +253,12 @@ def replay_one(
             break
     name = recording_name(trajectory)
     decided_t = None if decision is None else decision.t
-    if decision is None and ctl.status == "declined" and ctl.reason.startswith("cannot be"):
+    if (
+        decision is None
+        and ctl.status == "declined"
+        and ctl.reason is not None
+        and ctl.reason.startswith("cannot be")
+    ):
         # The fit was made, only the stroke was not: its prediction is scored all the same.
         decided_t = float(ctl.frames()[0][-1])
     if decided_t is None:

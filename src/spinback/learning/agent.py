@@ -149,6 +149,7 @@ class Agent:
             # The physics actor corrects the fit's spin: it starts at no correction (π ≡ 0,
             # the fit itself) and learns to move away only where the rewards say so.
             last = self.actor.net[-1]
+            assert isinstance(last, nn.Linear)
             with torch.no_grad():
                 last.weight.zero_()
                 last.bias.zero_()

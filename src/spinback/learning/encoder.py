@@ -16,7 +16,7 @@ import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -76,7 +76,8 @@ def fill_dropped(positions: ArrayLike) -> FloatArray:
         raise ValueError(f"positions must be (N, K, 3), got shape {pos.shape}")
     if np.isinf(pos).any():
         raise ValueError("positions must not contain inf")
-    valid = ~np.isnan(pos).any(axis=2)
+    # numpy's stubs type any(axis=...) as a scalar or an array; of (N, K, 3) it is (N, K).
+    valid = cast(NDArray[np.bool_], ~np.isnan(pos).any(axis=2))
     if valid.all():
         return pos
     n, k, _ = pos.shape
@@ -142,6 +143,9 @@ class TrajectoryEncoder(nn.Module):
     the head's width: 6 for the hitting-plane state (:func:`hit_targets`), another width for
     another target (the first bounce of :mod:`spinback.learning.bounce`).
     """
+
+    target_mean: torch.Tensor
+    target_std: torch.Tensor
 
     def __init__(
         self,
@@ -229,6 +233,10 @@ class PhysicsEncoder(TrajectoryEncoder):
     features; ``residual_gate`` (6,) is 1 where the head's correction lowered the held-out
     error of that component and 0 where the fit's own value is kept.
     """
+
+    feature_mean: torch.Tensor
+    feature_std: torch.Tensor
+    residual_gate: torch.Tensor
 
     def __init__(
         self, hidden: int = 50, head_hidden: tuple[int, ...] = (64, 64), frames: int = 20

@@ -35,7 +35,7 @@ def mlp(sizes: Sequence[int], activation: type[nn.Module] = nn.ReLU) -> nn.Seque
     return nn.Sequential(*layers)
 
 
-def init_uniform_(module: nn.Module, generator: torch.Generator) -> nn.Module:
+def init_uniform_(module: M, generator: torch.Generator) -> M:
     """Fill every parameter of ``module`` with PyTorch's default uniform init, from ``generator``.
 
     Dense layers: weight and bias U(−1/√fan_in, 1/√fan_in). LSTM: all U(−1/√hidden, 1/√hidden).

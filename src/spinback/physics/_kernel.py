@@ -98,7 +98,8 @@ __all__ = [
 # (an LSTM step went from 24 ms to 1.8 s). The workqueue layer leaves OpenMP alone; a user's
 # NUMBA_THREADING_LAYER still wins.
 if "NUMBA_THREADING_LAYER" not in os.environ:
-    numba.config.THREADING_LAYER = "workqueue"
+    # numba.config fills in its options at import time, out of its type information's sight.
+    numba.config.THREADING_LAYER = "workqueue"  # type: ignore[attr-defined]
 
 BLOCK = 1024  # balls per block: 9 state + 6 scratch arrays × 8 B × 1024 ≈ 120 KiB, in L2.
 _WORLD = 20.0  # |coordinate| beyond which a ball has left the world box (m): divergence.
@@ -207,7 +208,7 @@ def flight_constants(
 
 
 @_jit_inline
-def _acc(vx, vy, vz, wx, wy, wz, kd, km, g):  # type: ignore[no-untyped-def]
+def _acc(vx, vy, vz, wx, wy, wz, kd, km, g):
     s = math.sqrt(vx * vx + vy * vy + vz * vz)
     ax = -kd * s * vx + km * (wy * vz - wz * vy)
     ay = -kd * s * vy + km * (wz * vx - wx * vz)
@@ -216,7 +217,7 @@ def _acc(vx, vy, vz, wx, wy, wz, kd, km, g):  # type: ignore[no-untyped-def]
 
 
 @_jit_inline
-def _acc_sr(vx, vy, vz, wx, wy, wz, s, drag_rest, lift_slope, lift_rest, kd0, g):  # type: ignore[no-untyped-def]
+def _acc_sr(vx, vy, vz, wx, wy, wz, s, drag_rest, lift_slope, lift_rest, kd0, g):
     """The acceleration of the spin-ratio model (``BallParams.aero = "spin_ratio"``).
 
     Drag (ρA/2m) C_D(Re, S) |v| v = (kd0 |v| + drag_rest) v, drag_rest = kdre |v|² + kds |ω|,
@@ -236,7 +237,7 @@ def _acc_sr(vx, vy, vz, wx, wy, wz, s, drag_rest, lift_slope, lift_rest, kd0, g)
 
 
 @_jit_inline
-def _lift_recip(wx, wy, wz, vx, vy, vz, r, s0):  # type: ignore[no-untyped-def]
+def _lift_recip(wx, wy, wz, vx, vy, vz, r, s0):
     """x = 1/(r|ω| + S_0|v|), the reciprocal the lift factor k_m S_0/(S + S_0) = kl |v| x needs.
 
     A ball at rest without spin (r|ω| + S_0|v| = 0) gets x = 0: it feels no lift.
@@ -246,7 +247,7 @@ def _lift_recip(wx, wy, wz, vx, vy, vz, r, s0):  # type: ignore[no-untyped-def]
 
 
 @_jit_inline
-def _rk4_sr(px, py, pz, vx, vy, vz, wx, wy, wz, x1, h, f_half, f_end, kd0, kdre, kds, kl, s0, r, g):  # type: ignore[no-untyped-def]
+def _rk4_sr(px, py, pz, vx, vy, vz, wx, wy, wz, x1, h, f_half, f_end, kd0, kdre, kds, kl, s0, r, g):
     """:func:`_rk4` with the spin-ratio acceleration :func:`_acc_sr`; also returns x at the end.
 
     ``x1`` ≈ :func:`_lift_recip` of the state at the start of the step (the ``x_end`` the
@@ -311,7 +312,7 @@ def _rk4_sr(px, py, pz, vx, vy, vz, wx, wy, wz, x1, h, f_half, f_end, kd0, kdre,
 
 
 @_jit_inline
-def _rk4(px, py, pz, vx, vy, vz, wx, wy, wz, h, f_half, f_end, kd, km, g):  # type: ignore[no-untyped-def]
+def _rk4(px, py, pz, vx, vy, vz, wx, wy, wz, h, f_half, f_end, kd, km, g):
     """One RK4 step of length h; f_half, f_end are the spin-decay factors at h/2 and h."""
     hx, hy, hz = wx * f_half, wy * f_half, wz * f_half
     ex, ey, ez = wx * f_end, wy * f_end, wz * f_end
@@ -338,7 +339,7 @@ def _rk4(px, py, pz, vx, vy, vz, wx, wy, wz, h, f_half, f_end, kd, km, g):  # ty
 
 
 @_jit
-def _substep(s, h, c, x):  # type: ignore[no-untyped-def]
+def _substep(s, h, c, x):
     """RK4 sub-step of a scalar state s = (p, v, w) (a 9-tuple) by h: (new 9-tuple, its x).
 
     ``c`` holds the constants (slots ``C_*``, the aerodynamic model among them); ``x`` is the
@@ -363,7 +364,7 @@ def _substep(s, h, c, x):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _with(s, j, value):  # type: ignore[no-untyped-def]
+def _with(s, j, value):
     """The 9-tuple s with element j replaced by value (snaps a located coordinate exactly)."""
     return (
         value if j == 0 else s[0],
@@ -379,7 +380,7 @@ def _with(s, j, value):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _hermite(x0, v0, x1, v1, h, th):  # type: ignore[no-untyped-def]
+def _hermite(x0, v0, x1, v1, h, th):
     """A coordinate at θ = τ/h on the cubic Hermite interpolant of one step (x, v at both ends)."""
     t2 = th * th
     t3 = t2 * th
@@ -392,7 +393,7 @@ def _hermite(x0, v0, x1, v1, h, th):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _locate(x0, v0, x1, v1, h, target):  # type: ignore[no-untyped-def]
+def _locate(x0, v0, x1, v1, h, target):
     """Time τ ∈ [0, h] at which a coordinate crosses ``target`` within one step.
 
     The coordinate goes from x0 (velocity v0) to x1 (velocity v1) over the step h. The crossing
@@ -432,7 +433,7 @@ def _locate(x0, v0, x1, v1, h, target):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _bounce(s, r, e_n, mu, e_slope):  # type: ignore[no-untyped-def]
+def _bounce(s, r, e_n, mu, e_slope):
     """The table rebound (docs/physics.md §2) applied to the scalar 9-tuple state s.
 
     ``e_slope > 0``: the restitution of this impact is e_n − e_slope·|v_z|, clipped to
@@ -454,14 +455,14 @@ def _bounce(s, r, e_n, mu, e_slope):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _finite_in_world(s):  # type: ignore[no-untyped-def]
+def _finite_in_world(s):
     """The 9-tuple state is finite and its position inside the world box."""
     total = s[3] + s[4] + s[5] + s[6] + s[7] + s[8]  # NaN or inf propagate into the sum
     return math.isfinite(total) and abs(s[0]) < _WORLD and abs(s[1]) < _WORLD and abs(s[2]) < _WORLD
 
 
 @_jit
-def _event_step(i, s, x, dt, t0, c, stop_on_table, ob, oi):  # type: ignore[no-untyped-def]
+def _event_step(i, s, x, dt, t0, c, stop_on_table, ob, oi):
     """Advance ball i by one step of dt from the 9-tuple state s, locating and applying events.
 
     ``x``: the lift reciprocal of s (spin-ratio model; see :func:`_substep`). ``c`` holds the
@@ -542,7 +543,7 @@ def _event_step(i, s, x, dt, t0, c, stop_on_table, ob, oi):  # type: ignore[no-u
 
 
 @_jit
-def _finish(i, s, t, status, ob, oi):  # type: ignore[no-untyped-def]
+def _finish(i, s, t, status, ob, oi):
     """Record the end of ball i's flight: its status, time t and 9-tuple state s."""
     oi[i, OI_STATUS] = status
     ob[i, OB_T] = t
@@ -553,7 +554,7 @@ def _finish(i, s, t, status, ob, oi):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _fill_rows(rec, i, first, n_record, px, py, pz):  # type: ignore[no-untyped-def]
+def _fill_rows(rec, i, first, n_record, px, py, pz):
     for j in range(first, n_record):
         rec[i, j, 0], rec[i, j, 1], rec[i, j, 2] = px, py, pz
 
@@ -566,7 +567,7 @@ def _fill_rows(rec, i, first, n_record, px, py, pz):  # type: ignore[no-untyped-
 @_jit_inline
 def _move_or_flag(
     k, a, b, cc, d, e, f, px, py, pz, vx, vy, vz, alive, flag, r, floor_z, y_stop, y_dir
-):  # type: ignore[no-untyped-def]
+):
     """Slot k of the SIMD pass, branch-free: take the step's new state (a..f) or flag an event.
 
     A ball with an event in this step keeps its start-of-step state for the scalar pass.
@@ -592,7 +593,7 @@ def _move_or_flag(
 
 
 @_jit
-def _fly_block(lo, hi, state, c, stop_on_table, dt, n_steps, n_record, ob, oi, rec):  # type: ignore[no-untyped-def]
+def _fly_block(lo, hi, state, c, stop_on_table, dt, n_steps, n_record, ob, oi, rec):
     """Fly balls lo..hi-1 (one cache-resident block) for up to n_steps steps of dt."""
     m = hi - lo
     kd, km, g, lam, r = c[C_KD], c[C_KM], c[C_G], c[C_SPIN_DECAY], c[C_R]
@@ -712,7 +713,7 @@ def _fly_block(lo, hi, state, c, stop_on_table, dt, n_steps, n_record, ob, oi, r
 
 
 @numba.njit(cache=True, parallel=True)
-def fly_parallel(state, c, stop_on_table, dt, n_steps, n_record, ob, oi, rec):  # type: ignore[no-untyped-def]
+def fly_parallel(state, c, stop_on_table, dt, n_steps, n_record, ob, oi, rec):
     """Flight to events, threads over blocks of balls (see the module docstring for the slots).
 
     Args:
@@ -745,7 +746,7 @@ def fly_parallel(state, c, stop_on_table, dt, n_steps, n_record, ob, oi, rec):  
 
 
 @_jit
-def fly_serial(state, c, stop_on_table, dt, n_steps, n_record, ob, oi, rec):  # type: ignore[no-untyped-def]
+def fly_serial(state, c, stop_on_table, dt, n_steps, n_record, ob, oi, rec):
     """:func:`fly_parallel` in one thread (small batches: threads cost more than they save)."""
     n = state.shape[0]
     for lo in range(0, n, BLOCK):
@@ -755,7 +756,7 @@ def fly_serial(state, c, stop_on_table, dt, n_steps, n_record, ob, oi, rec):  # 
 
 
 @_jit
-def fly_one(i, state, c, stop_on_table, dt, n_steps, n_record, ob, oi, rec):  # type: ignore[no-untyped-def]
+def fly_one(i, state, c, stop_on_table, dt, n_steps, n_record, ob, oi, rec):
     """Ball i of :func:`fly_serial`'s arguments alone, as a scalar loop: the same numbers.
 
     For one ball at a time (the real-time controller) the blocked kernel's vectorised loops
@@ -825,7 +826,7 @@ def fly_one(i, state, c, stop_on_table, dt, n_steps, n_record, ob, oi, rec):  # 
 
 
 @_jit_inline
-def _advance(px, py, pz, vx, vy, vz, wx, wy, wz, xs, n_steps, h, f_half, f_end, euler, c):  # type: ignore[no-untyped-def]
+def _advance(px, py, pz, vx, vy, vz, wx, wy, wz, xs, n_steps, h, f_half, f_end, euler, c):
     """n_steps steps of h over one block of component arrays, in place (SIMD over the balls).
 
     ``euler``: p⁺ = p + h v, v⁺ = v + h a(v, w); else classical RK4. The spin is then scaled by
@@ -888,7 +889,7 @@ def _advance(px, py, pz, vx, vy, vz, wx, wy, wz, xs, n_steps, h, f_half, f_end, 
 
 
 @_jit
-def _free_block(lo, hi, state, p_out, v_out, steps, factors, euler, c):  # type: ignore[no-untyped-def]
+def _free_block(lo, hi, state, p_out, v_out, steps, factors, euler, c):
     """Free flight of balls lo..hi-1 (one cache-resident block); see :func:`free_flight_serial`."""
     m = hi - lo
     px, py, pz = np.empty(m), np.empty(m), np.empty(m)
@@ -911,7 +912,7 @@ def _free_block(lo, hi, state, p_out, v_out, steps, factors, euler, c):  # type:
 
 
 @_jit
-def free_flight_serial(state, p_out, v_out, steps, factors, euler, c):  # type: ignore[no-untyped-def]
+def free_flight_serial(state, p_out, v_out, steps, factors, euler, c):
     """Free flight (no events) of a batch of balls in one thread.
 
     The flight is a sequence of legs: leg j is ``steps[j]`` steps of ``factors[j, 0]`` seconds,
@@ -933,7 +934,7 @@ def free_flight_serial(state, p_out, v_out, steps, factors, euler, c):  # type: 
 
 
 @numba.njit(cache=True, parallel=True)
-def free_flight_parallel(state, p_out, v_out, steps, factors, euler, c):  # type: ignore[no-untyped-def]
+def free_flight_parallel(state, p_out, v_out, steps, factors, euler, c):
     """:func:`free_flight_serial` with threads over blocks of balls (large batches)."""
     n = state.shape[0]
     n_blocks = (n + BLOCK - 1) // BLOCK
