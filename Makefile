@@ -30,11 +30,13 @@ reproduce: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
+# ruff, then mypy over src (settings in pyproject.toml).
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/mypy
 
-# mypy over src (settings in pyproject.toml); to join `lint` once it reports no error.
+# mypy alone.
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
