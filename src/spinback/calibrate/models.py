@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any, Literal
 
 from spinback.calibrate.fit import NO_SATURATION, Calibration, CalibrationConfig, calibrate
 from spinback.data import Trajectory
@@ -42,9 +43,9 @@ class CandidateModel:
 
     name: str
     description: str
-    changes: Mapping[str, float | str]
+    changes: Mapping[str, Any]
     fit: tuple[str, ...]
-    window: str = "bounce"
+    window: Literal["bounce", "flight"] = "bounce"
 
 
 #: The candidates, simplest first; each is the previous one with more freedom.
@@ -139,8 +140,8 @@ def calibrate_models(
         if model.name not in wanted:
             continue
         w = model.window
-        params = dataclasses.replace(start[w], **model.changes)  # type: ignore[arg-type]
-        model_config = dataclasses.replace(config, fit=model.fit, window=w)  # type: ignore[arg-type]
+        params = dataclasses.replace(start[w], **model.changes)
+        model_config = dataclasses.replace(config, fit=model.fit, window=w)
         cal = calibrate(trajectories, params, model_config, start=previous[w])
         out[model.name] = cal
         start[w], previous[w] = cal.params, cal

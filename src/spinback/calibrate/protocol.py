@@ -383,8 +383,8 @@ def select_model(
         medians[name] = (
             1000 * float(np.median(scored + [1.0] * (len(errs) - len(scored)))) if errs else None
         )
-    ranked = [n for n in names if medians[n] is not None]
-    chosen = min(ranked, key=lambda n: medians[n]) if ranked else names[0]  # type: ignore[arg-type,return-value]
+    ranked = {n: m for n in names if (m := medians[n]) is not None}
+    chosen = min(ranked, key=ranked.__getitem__) if ranked else names[0]
     return ModelChoice(chosen=chosen, tuning_median_mm=medians, n_fit=len(fit), n_tune=n_tune)
 
 

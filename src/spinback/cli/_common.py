@@ -8,7 +8,7 @@ import shlex
 import sys
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import Annotated, Any, ParamSpec, TypeVar
 
 import typer
 from rich.console import Console
@@ -33,10 +33,11 @@ def progress_bar() -> Progress:
     )
 
 
-F = TypeVar("F", bound=Callable[..., Any])
+P = ParamSpec("P")
+R = TypeVar("R")
 
 
-def user_errors(command: F) -> F:
+def user_errors(command: Callable[P, R]) -> Callable[P, R]:
     """Turn the errors that bad input causes deep in a command into a message, not a traceback.
 
     ValueError (every spinback validation), OSError (a file that cannot be read or written),
@@ -46,7 +47,7 @@ def user_errors(command: F) -> F:
     """
 
     @functools.wraps(command)
-    def run(*args: Any, **kwargs: Any) -> Any:
+    def run(*args: P.args, **kwargs: P.kwargs) -> R:
         try:
             return command(*args, **kwargs)
         except (typer.TyperException, typer.Exit, typer.Abort):
@@ -60,7 +61,7 @@ def user_errors(command: F) -> F:
         except (ValueError, OSError) as exc:
             raise typer.BadParameter(str(exc)) from exc
 
-    return run  # type: ignore[return-value]
+    return run
 
 
 def check_output(path: Path | None, option: str, inputs: Iterable[Path | None] = ()) -> None:

@@ -95,6 +95,7 @@ def main(
                 raise ValueError(f"--half must be all, calibration or evaluation, got {half!r}")
             trajs = split_alternating(trajs)[0 if half == "calibration" else 1]
         if fit is not None:
+            # --window and --spin are plain strings here; CalibrationConfig checks their values.
             config = CalibrationConfig(
                 fit=tuple(f.strip() for f in fit.split(",") if f.strip()),
                 window=window,  # type: ignore[arg-type]
@@ -125,6 +126,7 @@ def _choose(
     if model != "auto" and model not in names:
         candidate(model)  # a clear error for an unknown name
         names.append(model)
+    # --spin is a plain string here; CalibrationConfig checks its value.
     config = CalibrationConfig(spin=spin, noise=noise_mm / 1000.0)  # type: ignore[arg-type]
     choice = select_model(trajs, base, config, names, points)
     cals = calibrate_models(trajs, base, config, names)

@@ -439,7 +439,7 @@ def _ci_fields(values: Sequence[float | None], key: str, unit: str = "") -> dict
     if any(v is None for v in values):
         mean, half = None, None
     else:
-        mean, half = mean_ci([float(v) for v in values])  # type: ignore[arg-type]
+        mean, half = mean_ci([float(v) for v in values if v is not None])
     return {f"{key}_mean{unit}": mean, f"{key}_ci95{unit}": half}
 
 
