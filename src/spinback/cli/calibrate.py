@@ -31,7 +31,7 @@ from spinback.cli._common import (
     load_params,
     write_json,
 )
-from spinback.data import DataError, load_trajectories
+from spinback.data import DataError, Trajectory, load_trajectories
 from spinback.physics import BallParams
 
 _PUBLISHED = {"C_d": "≈ 0.47", "k_m": "0.0076-0.0081", "e_n": "0.88-0.93"}
@@ -95,6 +95,7 @@ def main(
                 raise ValueError(f"--half must be all, calibration or evaluation, got {half!r}")
             trajs = split_alternating(trajs)[0 if half == "calibration" else 1]
         if fit is not None:
+            # --window and --spin are plain strings here; CalibrationConfig checks their values.
             config = CalibrationConfig(
                 fit=tuple(f.strip() for f in fit.split(",") if f.strip()),
                 window=window,  # type: ignore[arg-type]
@@ -112,13 +113,20 @@ def main(
     console.print(f"parameters written to {out}")
 
 
-def _choose(  # type: ignore[no-untyped-def]
-    trajs, base: BallParams, model: str, models: str, spin: str, noise_mm: float, points: int
+def _choose(
+    trajs: list[Trajectory],
+    base: BallParams,
+    model: str,
+    models: str,
+    spin: str,
+    noise_mm: float,
+    points: int,
 ) -> tuple[Calibration, dict[str, object]]:
     names = [m.strip() for m in models.split(",") if m.strip()]
     if model != "auto" and model not in names:
         candidate(model)  # a clear error for an unknown name
         names.append(model)
+    # --spin is a plain string here; CalibrationConfig checks its value.
     config = CalibrationConfig(spin=spin, noise=noise_mm / 1000.0)  # type: ignore[arg-type]
     choice = select_model(trajs, base, config, names, points)
     cals = calibrate_models(trajs, base, config, names)
