@@ -26,6 +26,7 @@ update ≤ 1 s.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import subprocess
 import sys
@@ -119,6 +120,24 @@ def _drl_policy():  # type: ignore[no-untyped-def]
     encoder = build(lambda: TrajectoryEncoder(50, (64, 64)), g).eval()
     actor = build(lambda: Actor(50, (64, 64)), g).eval()
     return DrlPolicy(encoder, actor, 200.0, 1.57, 0.008, 20, params=BallParams())
+
+
+def _drl_physics_policy():  # type: ignore[no-untyped-def]
+    import torch
+
+    from spinback.control.estimate import FitConfig
+    from spinback.learning.agent import Actor
+    from spinback.learning.encoder import PhysicsEncoder
+    from spinback.learning.nets import build
+    from spinback.learning.policy import DrlPolicy
+
+    g = torch.Generator().manual_seed(0)
+    encoder = build(lambda: PhysicsEncoder(frames=20), g).eval()
+    actor = build(lambda: Actor(encoder.state_size, (64, 64)), g).eval()
+    fit = FitConfig.for_window(100.0, (1.0, 1.0, 3.0), streaming=True)
+    return DrlPolicy(
+        encoder, actor, 200.0, 1.57, 0.008, 20, params=BallParams(), fit=fit, lead=0.15
+    )
 
 
 def _commands(rows: list[tuple[np.ndarray, np.ndarray, bool]]) -> RacketCommand:
@@ -256,6 +275,27 @@ def main() -> None:
         line(
             "drl (planned compiled), sim",
             _replay(lambda: StrokeController(params, policy=policy), sim, args.repeats),
+        )
+        physics = _drl_physics_policy()
+        line(
+            "drl physics (fed the fit), sim",
+            _replay(
+                lambda: StrokeController(params, policy=physics, fit=physics.fit),
+                sim,
+                args.repeats,
+            ),
+        )
+        # Another fit setting than the policy's: the policy fits the frames itself (batched).
+        refit = dataclasses.replace(
+            physics.fit, decrement_tolerance=physics.fit.decrement_tolerance * 0.5
+        )
+        line(
+            "drl physics (own refit), sim",
+            _replay(
+                lambda: StrokeController(params, policy=physics, fit=refit),
+                sim,
+                args.repeats,
+            ),
         )
     load = os.getloadavg()
     print(f"load average {load[0]:.2f} (1 min) after the latencies")

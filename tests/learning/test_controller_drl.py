@@ -8,9 +8,10 @@ import numpy as np
 import torch
 
 from spinback.control.controller import StrokeController
+from spinback.control.estimate import FitConfig
 from spinback.env.episode import TaskConfig, sample_tasks
 from spinback.learning.agent import Actor
-from spinback.learning.encoder import TrajectoryEncoder
+from spinback.learning.encoder import PhysicsEncoder, TrajectoryEncoder
 from spinback.learning.nets import build
 from spinback.learning.policy import DrlPolicy
 from spinback.physics import BallParams
@@ -56,3 +57,62 @@ def test_drl_decision_is_its_own_decide_planned_compiled() -> None:
         np.testing.assert_allclose(decision.hit.p, theirs.hit_estimate.p, atol=1e-12)
         assert decision.policy == "drl"
     assert compared >= 1
+
+
+def _physics_policy() -> DrlPolicy:
+    """An untrained physics-encoder policy for streaming windows (lead 0.15 s)."""
+    g = torch.Generator().manual_seed(1)
+    encoder = build(lambda: PhysicsEncoder(frames=20), g).eval()
+    actor = build(lambda: Actor(encoder.state_size, (64, 64)), g).eval()
+    fit = FitConfig.for_window(100.0, (1.0, 1.0, 3.0), streaming=True)
+    return DrlPolicy(encoder, actor, 200.0, 1.57, 0.008, 20, params=PARAMS, fit=fit, lead=0.15)
+
+
+def test_physics_drl_takes_the_controllers_fit_and_decides_as_the_batched_policy() -> None:
+    """The controller hands its compiled fit to the physics encoder instead of a second
+    (batched) fit: the same command as the policy's own decide on the same frames, to the
+    compiled fit's tolerance (the stream-fit agreement test's)."""
+    policy = _physics_policy()
+    tasks = sample_tasks(
+        12, TaskConfig(group="100-1-1-3", lead=0.0), np.random.default_rng(5), PARAMS
+    )
+    req = tasks.request()
+    ctl = StrokeController(PARAMS, policy=policy, fit=policy.fit, lead=0.15)
+    assert ctl._feeds_fit
+    calls = []
+    real = policy.hit_estimate_from_fit
+
+    def spy(request, fit):  # type: ignore[no-untyped-def]
+        calls.append(fit)
+        return real(request, fit)
+
+    object.__setattr__(policy, "hit_estimate_from_fit", spy)
+    dv, dp_sigma = [], []
+    for i in range(len(tasks)):
+        ctl.reset()
+        decision = None
+        for k in range(req.times.shape[1]):
+            if not math.isfinite(req.times[i, k]):
+                break
+            decision = ctl.update(req.times[i, k], req.positions[i, k])
+            if decision is not None or ctl.status != "tracking":
+                break
+        request = ctl.request()
+        assert request.times is not None and request.positions.shape[1] > 20  # every frame
+        theirs = policy.decide(request)
+        if decision is None or not theirs.command.feasible[0]:
+            continue  # an untrained actor may ask for an impossible stroke
+        dv.append(np.abs(decision.command.velocity - theirs.command.velocity).max())
+        sd = decision.hit_std[[1, 3]]
+        dp_sigma.append(np.max(np.abs(decision.hit.p - theirs.hit_estimate.p)[0, [0, 2]] / sd))
+    assert len(calls) >= len(dv) >= 6
+    assert np.median(dv) < 1e-5  # m/s
+    assert np.median(dp_sigma) < 1e-2
+    assert np.max(dp_sigma) < 1.0
+
+
+def test_a_policy_fitting_otherwise_is_not_fed_the_controllers_fit() -> None:
+    policy = _physics_policy()
+    other = FitConfig.for_window(300.0, (2.0, 2.0, 5.0), streaming=True)
+    ctl = StrokeController(PARAMS, policy=policy, fit=other, lead=0.15)
+    assert ctl._plans_for is policy and not ctl._feeds_fit

@@ -102,6 +102,8 @@ __all__ = [
     "ControllerConfig",
     "Decision",
     "EstimatingPolicy",
+    "FitFedPolicy",
+    "OwnFit",
     "StrokeController",
 ]
 
@@ -311,6 +313,42 @@ class EstimatingPolicy(Protocol):
         ...
 
 
+@dataclass(frozen=True)
+class OwnFit:
+    """The controller's own trajectory fit of the frames of a decision (one ball), what a
+    :class:`FitFedPolicy` builds on instead of fitting the same frames again.
+
+    Attributes:
+        start: the fitted state at the first frame: p₀ (1, 3) m, v₀ (1, 3) m/s, ω₀ (1, 3)
+            rad/s (the request's clock: s since the first frame).
+        hit: the fitted flight at the hitting plane (t s since the first frame, p, v, ω).
+        hit_std: (1, 10) one-sigma uncertainty of the hit (t, p, v, ω); zero where the
+            covariance could not be carried to the plane.
+        usable: (1,) bool, the fit converged and its flight reaches the plane.
+    """
+
+    start: tuple[FloatArray, FloatArray, FloatArray]
+    hit: HitState
+    hit_std: FloatArray
+    usable: NDArray[np.bool_]
+
+
+@runtime_checkable
+class FitFedPolicy(Protocol):
+    """An :class:`EstimatingPolicy` that can take the controller's fit instead of its own
+    (a ``DrlPolicy`` with the physics encoder, whose decision starts with the same fit).
+
+    The controller hands it its fit when the policy's ``fit`` settings are the controller's;
+    otherwise it calls ``hit_estimate``.
+    """
+
+    fit: FitConfig | None
+
+    def hit_estimate_from_fit(self, request: StrokeRequest, fit: OwnFit) -> HitState:
+        """The hit estimate of ``hit_estimate(request)``, from the fit of its frames."""
+        ...
+
+
 def _as_tuple(x: Any) -> Any:
     return tuple(_as_tuple(v) for v in x) if isinstance(x, list | tuple) else x
 
@@ -516,6 +554,13 @@ class StrokeController:
             and policy.params == params
         ):
             self._plans_for = policy
+        # The controller's compiled fit is the policy's own when their settings agree.
+        self._feeds_fit = (
+            self._plans_for is not None
+            and isinstance(policy, FitFedPolicy)
+            and policy.fit is not None
+            and policy.fit == config.fit
+        )
         self._c = _Compiled(params, config)
         self._b = rt.RealtimeBuffers.allocate(config.max_frames, self._c.record)
         self._state = np.zeros(4)
@@ -631,7 +676,8 @@ class StrokeController:
         n_points = getattr(self._policy, "n_points", None)
         times: FloatArray | None = f[None, :, 3].copy()
         positions = f[None, :, :3].copy()
-        if isinstance(n_points, int) and not isinstance(self._policy, str):
+        fixed = getattr(self._policy, "lead", None) is None  # a streaming policy reads all
+        if isinstance(n_points, int) and fixed and not isinstance(self._policy, str):
             # A policy trained on a fixed window (the paper's first 20 frames): the frames on
             # their grid columns, NaN where none.
             col = np.rint(f[:, 3] / cfg.camera_interval).astype(np.int64)
@@ -935,7 +981,12 @@ class StrokeController:
             > t_hit - cfg.commit_lead + _NEXT_FRAME_SLACK * cfg.camera_interval
         )
         if self._plans_for is not None:
-            hit = self._plans_for.hit_estimate(self.request(held))
+            request = self.request(held)
+            if self._feeds_fit:
+                mine = self._own_fit(bool(conv) and plane, bool(cov_ok))
+                hit = policy.hit_estimate_from_fit(request, mine)  # type: ignore[union-attr]
+            else:
+                hit = self._plans_for.hit_estimate(request)
             p, v, w = (np.ascontiguousarray(a[0], dtype=np.float64) for a in (hit.p, hit.v, hit.w))
             rt.plan_stroke_one(p, v, w, c.cp, c.c_plan, b)
             command = _command(b.command)
@@ -991,6 +1042,26 @@ class StrokeController:
             policy=self.name,
         )
         return self._decision
+
+    def _own_fit(self, usable: bool, cov_ok: bool) -> OwnFit:
+        """The decision's compiled fit (``b.theta``, ``b.out``, ``b.hit_cov``) as an OwnFit."""
+        b = self._b
+        theta, out = b.theta, b.out
+        if cov_ok:
+            hit_std = np.sqrt(np.maximum(np.diagonal(b.hit_cov), 0.0))[None]
+        else:
+            hit_std = np.zeros((1, 10))
+        return OwnFit(
+            start=(theta[None, 0:3].copy(), theta[None, 3:6].copy(), theta[None, 6:9].copy()),
+            hit=HitState(
+                t=out[rt.OUT_T : rt.OUT_T + 1].copy(),
+                p=out[None, rt.OUT_P : rt.OUT_P + 3].copy(),
+                v=out[None, rt.OUT_V : rt.OUT_V + 3].copy(),
+                w=out[None, rt.OUT_W : rt.OUT_W + 3].copy(),
+            ),
+            hit_std=hit_std,
+            usable=np.array([usable]),
+        )
 
     def _no_command(self, reason: str, final: bool) -> None:
         """A decision that found no feasible stroke: declined at the commit, else retried at

@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from spinback._util import manifest
 from spinback._util.io import atomic_write_bytes
+from spinback.control.controller import OwnFit
 from spinback.control.estimate import FitConfig
 from spinback.control.planner import plan_stroke
 from spinback.control.policies import flag_unusable
@@ -39,7 +40,7 @@ from spinback.learning.agent import Actor
 from spinback.learning.config import EncoderKind, TrainConfig
 from spinback.learning.encoder import PhysicsEncoder, TrajectoryEncoder, normalise_positions
 from spinback.learning.nets import empty, torch_threads
-from spinback.learning.prior import PhysicsPrior, physics_prior, spin_of_action
+from spinback.learning.prior import PhysicsPrior, physics_prior, prior_of_fit, spin_of_action
 from spinback.physics import BallParams
 
 __all__ = [
@@ -315,6 +316,36 @@ class DrlPolicy:
         """The hitting-plane estimate with the actor's spin: what :meth:`decide` deploys (a
         real-time caller plans it with its own compiled planner)."""
         return self.estimate(request)[1]
+
+    def hit_estimate_from_fit(self, request: StrokeRequest, fit: OwnFit) -> HitState:
+        """:meth:`hit_estimate` of one ball whose frames are already fitted (a real-time
+        controller's own compiled fit of the same frames, with this policy's ``fit``
+        settings): the physics encoder reads that fit instead of fitting again. The paper's
+        encoder has no fit to take and encodes the frames as :meth:`hit_estimate` does.
+        """
+        if not isinstance(self.encoder, PhysicsEncoder) or self.fit is None:
+            return self.hit_estimate(request)
+        self._check(request)
+        spin_std = fit.hit_std[:, 7:10]
+        prior = prior_of_fit(
+            request.positions,
+            request.obs_dt,
+            self.params,
+            self.fit,
+            fit.hit,
+            fit.start,
+            spin_std,
+            fit.usable,
+            times=request.times if self.lead is not None else None,
+            frames=self.encoder.frames,
+        )
+        with torch_threads(1), torch.inference_mode():
+            states, hit = self.encoder.encode_prior(prior, self.y_hit)
+            action = self.actor(states).double().numpy()
+        spin = spin_of_action(
+            prior, action, self.action_spin.residual_sigmas, self.action_spin.residual_floor
+        )
+        return HitState(t=hit.t, p=hit.p, v=hit.v, w=spin)
 
     def decide(self, request: StrokeRequest) -> StrokeDecision:
         """Encode the observations, ask the actor for the spin, deploy (N balls at once).

@@ -34,6 +34,7 @@ __all__ = [
     "INPUT_CHANNELS",
     "PhysicsPrior",
     "physics_prior",
+    "prior_of_fit",
     "spin_of_action",
 ]
 
@@ -124,6 +125,56 @@ def physics_prior(
     """
     pos = np.asarray(positions, dtype=np.float64)
     hit, result = estimate_hit_state(pos, obs_dt, y_hit, params, fit, times=times)
+    hit_std = result.hit_std
+    spin_std = np.zeros((pos.shape[0], 3)) if hit_std is None else hit_std[:, 7:10]
+    return prior_of_fit(
+        pos,
+        obs_dt,
+        params,
+        fit,
+        hit,
+        (result.p0, result.v0, result.w0),
+        spin_std,
+        result.ok,
+        times=times,
+        frames=frames,
+    )
+
+
+def prior_of_fit(
+    positions: ArrayLike,
+    obs_dt: float,
+    params: BallParams,
+    fit: FitConfig,
+    hit: HitState,
+    start: tuple[FloatArray, FloatArray, FloatArray],
+    spin_std: FloatArray,
+    usable: NDArray[np.bool_],
+    *,
+    times: ArrayLike | None = None,
+    frames: int | None = None,
+) -> PhysicsPrior:
+    """The learner's description of trajectory fits already made (:func:`physics_prior`
+    without the fit: a real-time caller hands its own compiled fit of the same frames).
+
+    Args:
+        positions: (N, K, 3) m, the fitted frames (NaN rows: dropped or not yet seen).
+        obs_dt: s, the frame interval.
+        params: the ball parameters the fit models.
+        fit: the fit's settings (its noise and substeps).
+        hit: the fit's hitting-plane state (t s since the first frame, p, v, ω).
+        start: the fitted state at the first frame, p₀ (N, 3) m, v₀ (N, 3) m/s, ω₀ (N, 3)
+            rad/s.
+        spin_std: (N, 3) rad/s, the one-sigma uncertainty of the hit spin.
+        usable: (N,) bool, the fit converged and reaches the hitting plane.
+        times: (N, K) s, each frame's stamp, or None (k·obs_dt).
+        frames: as :func:`physics_prior`'s.
+
+    Returns:
+        The :class:`PhysicsPrior`.
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    p0, v0, w0 = start
     n, k = pos.shape[:2]
     stamps = (
         np.broadcast_to(np.arange(k) * float(obs_dt), (n, k))
@@ -133,9 +184,9 @@ def physics_prior(
     valid = np.isfinite(pos).all(axis=2) & np.isfinite(stamps)
     safe_times = np.where(np.isfinite(stamps), stamps, 0.0)
     model = positions_at(
-        result.p0,
-        result.v0,
-        result.w0,
+        p0,
+        v0,
+        w0,
         np.maximum(safe_times, 0.0),
         params,
         dt=float(obs_dt) / fit.substeps,
@@ -151,9 +202,6 @@ def physics_prior(
     lengths = np.where(valid.any(axis=1), k - np.argmax(valid[:, ::-1], axis=1), 1)
     if frames is not None:
         inputs, lengths = _last_frames(inputs, lengths, frames)
-    hit_std = result.hit_std
-    spin_std = np.zeros((n, 3)) if hit_std is None else hit_std[:, 7:10]
-    usable = result.ok
     features = np.column_stack(
         [
             hit.p[:, 0],
