@@ -1033,6 +1033,17 @@ def decide_frame(frames, used, n, fitted, theta, state, cf, c_fit, c_hit, cp, c_
 
 
 @_jit
+def model_positions(frames, used, n, theta, cf, c_fit, b):  # type: ignore[no-untyped-def]
+    """The fitted flight of θ at frames 0..n − 1 → ``b.pos[0, :n]`` (the fit's own model:
+    on the grid when the frames in the fit are, else interpolated, as ``positions_at``)."""
+    span = n - 1
+    grid = _on_grid(frames, used, span, cf[CF_OBS_DT])
+    for j in range(9):
+        b.fl_state[0, j] = theta[j]
+    _model(0, 1, frames, span, grid, cf, c_fit, b)
+
+
+@_jit
 def rereference(theta, steps, cf, c_fit, b):  # type: ignore[no-untyped-def]
     """Move the fitted state ``steps`` model steps later (a sliding window's new first frame).
 

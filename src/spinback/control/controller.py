@@ -325,12 +325,14 @@ class OwnFit:
         hit_std: (1, 10) one-sigma uncertainty of the hit (t, p, v, ω); zero where the
             covariance could not be carried to the plane.
         usable: (1,) bool, the fit converged and its flight reaches the plane.
+        model: (1, K, 3) m, the fitted flight at the request's K frames.
     """
 
     start: tuple[FloatArray, FloatArray, FloatArray]
     hit: HitState
     hit_std: FloatArray
     usable: NDArray[np.bool_]
+    model: FloatArray
 
 
 @runtime_checkable
@@ -554,9 +556,11 @@ class StrokeController:
             and policy.params == params
         ):
             self._plans_for = policy
-        # The controller's compiled fit is the policy's own when their settings agree.
+        # The controller's compiled fit is the policy's own when their settings agree (the
+        # policy fits over the simulated world's table).
         self._feeds_fit = (
             self._plans_for is not None
+            and config.table == "ittf"
             and isinstance(policy, FitFedPolicy)
             and policy.fit is not None
             and policy.fit == config.fit
@@ -983,7 +987,7 @@ class StrokeController:
         if self._plans_for is not None:
             request = self.request(held)
             if self._feeds_fit:
-                mine = self._own_fit(bool(conv) and plane, bool(cov_ok))
+                mine = self._own_fit(bool(conv) and plane, bool(cov_ok), held)
                 hit = policy.hit_estimate_from_fit(request, mine)  # type: ignore[union-attr]
             else:
                 hit = self._plans_for.hit_estimate(request)
@@ -1043,10 +1047,13 @@ class StrokeController:
         )
         return self._decision
 
-    def _own_fit(self, usable: bool, cov_ok: bool) -> OwnFit:
-        """The decision's compiled fit (``b.theta``, ``b.out``, ``b.hit_cov``) as an OwnFit."""
+    def _own_fit(self, usable: bool, cov_ok: bool, held: NDArray[np.bool_]) -> OwnFit:
+        """The decision's compiled fit (``b.theta``, ``b.out``, ``b.hit_cov``) as an OwnFit of
+        the frames ``held`` (the request's)."""
         b = self._b
         theta, out = b.theta, b.out
+        rt.model_positions(b.frames, b.used, self._n, theta, self._c.cf, self._c.c_fit, b)
+        model = b.pos[0, : self._n][held][None]
         if cov_ok:
             hit_std = np.sqrt(np.maximum(np.diagonal(b.hit_cov), 0.0))[None]
         else:
@@ -1061,6 +1068,7 @@ class StrokeController:
             ),
             hit_std=hit_std,
             usable=np.array([usable]),
+            model=model,
         )
 
     def _no_command(self, reason: str, final: bool) -> None:

@@ -338,6 +338,7 @@ class DrlPolicy:
             fit.usable,
             times=request.times if self.lead is not None else None,
             frames=self.encoder.frames,
+            model=fit.model,
         )
         with torch_threads(1), torch.inference_mode():
             states, hit = self.encoder.encode_prior(prior, self.y_hit)

@@ -153,6 +153,7 @@ def prior_of_fit(
     *,
     times: ArrayLike | None = None,
     frames: int | None = None,
+    model: FloatArray | None = None,
 ) -> PhysicsPrior:
     """The learner's description of trajectory fits already made (:func:`physics_prior`
     without the fit: a real-time caller hands its own compiled fit of the same frames).
@@ -169,6 +170,8 @@ def prior_of_fit(
         usable: (N,) bool, the fit converged and reaches the hitting plane.
         times: (N, K) s, each frame's stamp, or None (k·obs_dt).
         frames: as :func:`physics_prior`'s.
+        model: (N, K, 3) m, the fitted flights at the frames, where the caller has them
+            (None: flown here from ``start``).
 
     Returns:
         The :class:`PhysicsPrior`.
@@ -183,15 +186,16 @@ def prior_of_fit(
     )
     valid = np.isfinite(pos).all(axis=2) & np.isfinite(stamps)
     safe_times = np.where(np.isfinite(stamps), stamps, 0.0)
-    model = positions_at(
-        p0,
-        v0,
-        w0,
-        np.maximum(safe_times, 0.0),
-        params,
-        dt=float(obs_dt) / fit.substeps,
-        table=Table().without_net(),
-    )
+    if model is None:
+        model = positions_at(
+            p0,
+            v0,
+            w0,
+            np.maximum(safe_times, 0.0),
+            params,
+            dt=float(obs_dt) / fit.substeps,
+            table=Table().without_net(),
+        )
     sigma = fit.position_sigma
     residual = np.where(valid[..., None], (pos - model) / sigma, 0.0)
     residual = np.nan_to_num(np.clip(residual, -_RESIDUAL_CLIP, _RESIDUAL_CLIP))
