@@ -35,8 +35,11 @@ estimate where the bounce gives the fit nearby minima; the returns land the same
 one-ball :class:`~spinback.control.types.StrokeRequest` with their stamps and decides with
 its own code: with the batched stream-fit the command is the study's exactly. A policy that
 is an :class:`EstimatingPolicy` (a ``DrlPolicy``) gives its estimate, and the compiled
-planner plans it (its own ``decide`` would, to 1e-9). The uncertainty of a decision is
-always the compiled fit's.
+planner plans it (its own ``decide`` would, to 1e-9); one that is also a
+:class:`FitFedPolicy` with the controller's fit settings (a ``DrlPolicy`` with the physics
+encoder) is handed the compiled fit of the frames (:class:`OwnFit`) instead of fitting them
+again, its command the batched policy's to the fit's tolerance. The uncertainty of a decision
+is always the compiled fit's.
 
 **A sliding window** (``window``, off by default): only the frames of the last ``window``
 seconds are fitted, the state moved to the oldest kept. The batched study fits every frame;
