@@ -74,7 +74,16 @@ def main(
         Path | None,
         typer.Option(
             help="JSON of what the lab knows of its camera (LabCamera fields: rate_hz, "
-            "n_points, noise_mm, drop_prob, latency)."
+            "n_points, noise_mm, drop_prob, latency, lead)."
+        ),
+    ] = None,
+    lead: Annotated[
+        float | None,
+        typer.Option(
+            min=0.0,
+            help="Stream: the camera watches each ball until this many seconds before it "
+            "reaches the hitting plane (pre-training, fit and traditional too; default: the "
+            "paper's first n_points frames). The lab's lead (LabCamera.lead).",
         ),
     ] = None,
 ) -> None:
@@ -88,6 +97,11 @@ def main(
             fields["finetune"] = read_json_object(finetune_config)
         if lab is not None:
             fields["lab"] = read_json_object(lab)
+        if lead is not None:
+            stated = fields.get("lab", {})
+            if stated.get("lead") is not None and stated["lead"] != lead:
+                raise ValueError(f"--lead {lead} and --lab's lead {stated['lead']} differ")
+            fields["lab"] = {**stated, "lead": lead}
         config = RealWorldStudyConfig(
             strokes=strokes,
             stroke_batch=stroke_batch,

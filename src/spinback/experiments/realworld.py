@@ -155,6 +155,11 @@ class LabCamera:
         noise_mm: (x, y, z) mm, the stated half-widths of the position noise.
         drop_prob: the stated share of lost frames.
         latency: s, the stated delay of the first frame.
+        lead: s, None for the paper's window (the first ``n_points`` frames of each serve); a
+            number for a streaming window: the camera watches the ball until ``lead`` seconds
+            before it reaches the hitting plane, when the robot commits to its stroke (the
+            pre-training's ``TrainConfig.lead``, the world's window, and the ``stream-fit``
+            settings of the trajectory fit of ``fit`` and ``traditional``).
     """
 
     rate_hz: float = 200.0
@@ -162,9 +167,16 @@ class LabCamera:
     noise_mm: tuple[float, float, float] = (2.0, 2.0, 2.0)
     drop_prob: float = 0.05
     latency: float = 0.010
+    lead: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "noise_mm", tuple(self.noise_mm))
+        if self.lead is not None and (
+            isinstance(self.lead, bool)
+            or not isinstance(self.lead, int | float)
+            or not (math.isfinite(self.lead) and self.lead >= 0)
+        ):
+            raise ValueError(f"LabCamera.lead must be None or seconds >= 0, got {self.lead!r}")
         # The world's camera checks the same ranges (an integer frame count, drops below 1).
         CameraConfig(
             rate_hz=self.rate_hz,
@@ -178,6 +190,14 @@ class LabCamera:
     def interval(self) -> float:
         """s, time between frames."""
         return 1.0 / self.rate_hz
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready; ``lead`` only when streaming (the paper's window writes what it always
+        wrote)."""
+        out = dataclasses.asdict(self)
+        if self.lead is None:
+            del out["lead"]
+        return out
 
 
 @dataclass(frozen=True)
@@ -244,7 +264,8 @@ class RealWorldStudyConfig:
 
     def train_config(self):
         """The pre-training's :class:`~spinback.learning.config.TrainConfig`: random targets
-        and the lab's camera (interval, frames, drops, latency)."""
+        and the lab's camera (interval, frames, drops, latency, and the streaming window's
+        lead when the lab streams)."""
         from spinback.learning.config import TrainConfig  # torch is imported only here
 
         lab = self.lab
@@ -254,6 +275,8 @@ class RealWorldStudyConfig:
             "drop_prob": lab.drop_prob,
             "latency": lab.latency,
         }
+        if lab.lead is not None:
+            camera["lead"] = lab.lead
         return TrainConfig.from_dict(
             {
                 **self.train_overrides,
@@ -273,7 +296,7 @@ class RealWorldStudyConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready."""
-        return json.loads(json.dumps(dataclasses.asdict(self)))
+        return json.loads(json.dumps(dataclasses.asdict(self) | {"lab": self.lab.to_dict()}))
 
 
 def world_validation_rng(seed: int) -> np.random.Generator:
@@ -485,11 +508,12 @@ def run_realworld(
         out: the study folder (created; an interrupted pre-training resumes).
         config: the study's settings.
         checkpoint: a pre-trained run to start from instead of pre-training (its frame
-            interval and count must be the world camera's).
+            interval, count and lead must be the lab camera's).
         params: the ball parameters the simulation and the non-oracle policies use; by default
             the calibration of stage 0 (Table 1 if ``config.calibration_serves`` is 0).
         world: the stand-in world (default: the shipped model-error world,
-            :data:`~spinback.reality.world_file.DEFAULT_WORLD`).
+            :data:`~spinback.reality.world_file.DEFAULT_WORLD`); watched with the lab's
+            window (``config.lab.lead``).
         world_file: the file ``world`` was read from (recorded in the report).
         command: the command line recorded in the report.
         progress: called as the study advances.
@@ -535,6 +559,10 @@ def _run_realworld(
     config = config or RealWorldStudyConfig()
     if world is None:
         world, world_file = RealWorld(default_world()), DEFAULT_WORLD
+    lab = config.lab
+    # The lab decides when its camera stops watching: every stroke of the study (fine-tuning,
+    # validation, test, diagnosis) sees the same kind of window as the pre-training.
+    world = world.with_lead(lab.lead)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     given = params
@@ -549,7 +577,6 @@ def _run_realworld(
         },
     )
     t0 = time.perf_counter()
-    lab = config.lab
     calibration = None
     if given is not None:
         params, physics = given, "given"
@@ -570,11 +597,20 @@ def _run_realworld(
         run_dir, pretrain_time = Path(checkpoint), None
 
     drl_sim = DrlPolicy.load(run_dir, params=params)
+    same_lead = (drl_sim.lead is None) == (lab.lead is None) and (
+        lab.lead is None or math.isclose(drl_sim.lead, lab.lead, abs_tol=1e-9)
+    )
     if drl_sim.n_points != lab.n_points or not math.isclose(drl_sim.obs_dt, lab.interval):
         raise ValueError(
             f"the pre-trained run {run_dir} observes {drl_sim.n_points} frames "
             f"{drl_sim.obs_dt!r} s apart; the lab's camera gives {lab.n_points} frames "
             f"{lab.interval!r} s apart (pre-train with the lab's camera: omit --checkpoint)"
+        )
+    if not same_lead:
+        raise ValueError(
+            f"the pre-trained run {run_dir} was trained on windows with lead "
+            f"{drl_sim.lead!r} s (None: the paper's first frames); the lab's camera streams "
+            f"with lead {lab.lead!r} s (pre-train with the lab's camera: omit --checkpoint)"
         )
 
     def play(policy: Policy, rng: np.random.Generator, n: int, truth: bool = False):
@@ -608,7 +644,11 @@ def _run_realworld(
     drl_final = DrlPolicy.load(final_dir, params=params)
 
     # 3. Test: every policy, and every round of the curve, once on the same test strokes.
-    fit = FitConfig.for_group(max(parse_group(config.group).spin_range, 1.0), lab.noise_mm)
+    # A streaming window gets the stream-fit settings (make_policy("stream-fit")): outliers
+    # dropped before the final fit; the paper's window the fit's (for_group, W ≥ 1 rad/s).
+    fit = FitConfig.for_window(
+        parse_group(config.group).spin_range, lab.noise_mm, streaming=lab.lead is not None
+    )
     policies: dict[str, Policy] = {
         "traditional": TraditionalPolicy(params, fit),
         "drl-sim": drl_sim,
@@ -711,7 +751,7 @@ def _run_realworld(
         "finetune_config": config.finetune_config().to_dict(),
         "tuned_on": config.tuned_on,
         "tuned_on_this_world": config.tuned_on == TUNED_ON and world.config == RealityConfig(),
-        "lab": dataclasses.asdict(lab),
+        "lab": lab.to_dict(),
         "camera": dataclasses.asdict(world.config.camera),
         "world": world_dict,
         "world_file": None if world_file is None else str(world_file),

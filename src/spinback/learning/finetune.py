@@ -289,7 +289,14 @@ def _check_log(log: StrokeLog, policy: DrlPolicy) -> None:
             f"{int(log.stroke[missing[0]])}): strokes not taken by a DRL policy cannot be "
             "credited to a spin action"
         )
-    if log.n_points != policy.n_points:
+    if policy.lead is None and log.streaming:
+        raise ValueError(
+            "the stroke log holds streaming windows (strokes with fewer frames than others); "
+            "the policy was trained on the paper's first "
+            f"{policy.n_points} frames"
+        )
+    # A streaming window's length varies per stroke: only the paper's window has a fixed count.
+    if policy.lead is None and log.n_points != policy.n_points:
         raise ValueError(
             f"the stroke log has {log.n_points} frames per stroke, the encoder was trained on "
             f"{policy.n_points}"
@@ -383,6 +390,8 @@ def transitions_from_log(
             policy.y_hit,
             params=policy.params,
             fit=policy.fit,
+            # A streaming policy reads each frame's stamp (its window's length varies).
+            times=log.times if policy.lead is not None else None,
         )
     actions = encoded.action(log.spin, policy.spin_map or SpinMap("paper", policy.spin_bound))
     _check_actions(log, actions)

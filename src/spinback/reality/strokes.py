@@ -27,12 +27,16 @@ An empty field means "no value"; ``nan`` reads the same. Columns, in this order:
 ``t_00``, ``x_00``,           the K camera frames of the incoming ball, k = 00 … K−1 (two
 ``y_00``, ``z_00``, …         digits, three past 99): timestamp in s (as the robot stamps it,
                               spaced evenly) and ball-centre position in m; x, y, z all
-                              empty for a dropped frame
+                              empty for a dropped frame. A streaming window (every frame
+                              until the robot decided) has fewer frames for some strokes:
+                              their columns past the last frame are all empty (t too)
 ============================  ==========================================================
 
 Rules a log must satisfy (the reader checks them and names the file, row and line of the first
 breach): every column present (the optional ones may be absent); ``stroke``, ``y_hit``, the
-targets, the timestamps and ``feasible`` always given, timestamps strictly increasing; a frame's
+targets and ``feasible`` always given; the timestamps given for the first frame and for every
+frame up to the stroke's last one (only trailing frames may be padding, with x, y, z empty
+too), strictly increasing; a frame's
 x, y, z all given or all empty, likewise ``land_x``/``land_y`` and the spin; a swung stroke
 (``feasible = 1``) has a finite racket velocity and a unit normal (±1e-6); a refused one is a
 ``no_hit``; a ``success`` has its landing point and net height; a ``no_hit`` has neither.
@@ -144,12 +148,14 @@ class StrokeLog:
     """N logged strokes with K frames each (the CSV of the module docstring, in memory).
 
     Arrays are read-only copies. Apart from the dropped frames of ``positions`` (NaN rows, the
-    observation convention of :func:`spinback.env.observe`) nothing is NaN: absent values are 0
-    with a flag saying so.
+    observation convention of :func:`spinback.env.observe`) and the padding of a streaming
+    window (trailing frames with NaN ``times`` and positions, where a stroke had fewer frames
+    than the log's K) nothing is NaN: absent values are 0 with a flag saying so.
 
     Attributes:
         stroke: (N,) int64, unique stroke ids.
-        times: (N, K) s, frame timestamps (strictly increasing per stroke).
+        times: (N, K) s, frame timestamps (strictly increasing per stroke; NaN in the
+            trailing padding of a streaming window).
         positions: (N, K, 3) m, observed ball centres; NaN rows are dropped frames.
         y_hit: (N,) m, hitting plane.
         target: (N, 2) m, desired landing points.
@@ -205,6 +211,11 @@ class StrokeLog:
         return int(self.times.shape[1])
 
     @property
+    def streaming(self) -> bool:
+        """True when some strokes have fewer frames than K (a streaming window, padded)."""
+        return bool(np.any(np.isnan(self.times)))
+
+    @property
     def success(self) -> NDArray[np.bool_]:
         """(N,) bool, the return cleared the net and landed inside the opponent's half."""
         return self.outcome == Failure.NONE
@@ -215,8 +226,11 @@ class StrokeLog:
         if len(self) == 0 or self.n_points < 2:
             raise ValueError("the frame interval needs at least one stroke with two frames")
         dt = np.diff(self.times, axis=1)
-        step = float(np.mean(dt))
-        off = np.abs(dt - step) > 1e-6
+        given = np.isfinite(dt)
+        if not given.any():
+            raise ValueError("the frame interval needs at least one stroke with two frames")
+        step = float(np.mean(dt[given]))
+        off = given & (np.abs(dt - step) > 1e-6)
         if off.any():
             row = int(np.flatnonzero(off.any(axis=1))[0])
             raise ValueError(
@@ -257,15 +271,36 @@ class StrokeLog:
 
     @classmethod
     def concatenate(cls, logs: Sequence[StrokeLog]) -> StrokeLog:
-        """Join logs with the same number of frames (stroke ids must stay unique)."""
+        """Join logs (stroke ids must stay unique).
+
+        Logs of the paper's window must have the same number of frames; streaming logs are
+        padded (NaN times and positions) to the longest.
+        """
         if not logs:
             raise ValueError("concatenate needs at least one log")
         ks = {log.n_points for log in logs}
         if len(ks) != 1:
-            raise ValueError(f"logs with different frame counts cannot be joined: {sorted(ks)}")
+            if not any(log.streaming for log in logs):
+                raise ValueError(f"logs with different frame counts cannot be joined: {sorted(ks)}")
+            logs = [log.padded(max(ks)) for log in logs]
         return cls(
             **{f.name: np.concatenate([getattr(x, f.name) for x in logs]) for f in fields(cls)}
         )
+
+    def padded(self, k: int) -> StrokeLog:
+        """The same strokes with K = ``k`` frames: the added trailing frames are padding."""
+        extra = k - self.n_points
+        if extra < 0:
+            raise ValueError(f"cannot pad {self.n_points} frames to {k}")
+        if extra == 0:
+            return self
+        n = len(self)
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values["times"] = np.concatenate([self.times, np.full((n, extra), np.nan)], axis=1)
+        values["positions"] = np.concatenate(
+            [self.positions, np.full((n, extra, 3), np.nan)], axis=1
+        )
+        return StrokeLog(**values)
 
 
 def _first_problem(a: dict[str, NDArray]) -> tuple[int, str] | None:
@@ -287,13 +322,15 @@ def _first_problem(a: dict[str, NDArray]) -> tuple[int, str] | None:
         & np.isfinite(log.net_height)
     )
     add(~finite_head, lambda i: "y_hit, target_x, target_y and net_height_set must be given")
-    add(
-        ~np.all(np.isfinite(log.times), axis=1),
-        lambda i: f"frame timestamps must be given, got {log.times[i].tolist()}",
-    )
+    stamped = ~np.isnan(log.times)
+    # Only trailing frames may lack a timestamp (the padding of a streaming window).
+    gap = ~stamped[:, :1].all(axis=1) | np.any(~stamped[:, :-1] & stamped[:, 1:], axis=1)
+    add(gap, lambda i: f"frame timestamps must be given, got {log.times[i].tolist()}")
     with np.errstate(invalid="ignore"):
         not_increasing = np.any(np.diff(log.times, axis=1) <= 0, axis=1)
     add(not_increasing, lambda i: f"frame timestamps must increase, got {log.times[i].tolist()}")
+    padding_seen = np.any(~stamped & np.isfinite(log.positions).any(axis=2), axis=1)
+    add(padding_seen, lambda i: "a frame without a timestamp must have x, y, z empty")
     frame_ok = np.isfinite(log.positions)
     partial = np.any(frame_ok.any(axis=2) & ~frame_ok.all(axis=2), axis=1)
     add(partial, lambda i: "a frame has some but not all of x, y, z (all empty = dropped)")
@@ -552,7 +589,8 @@ def read_strokes(path: str | Path) -> StrokeLog:
         times, positions = [], []
         for j in range(k):
             t, *xyz = frame_columns(j)
-            times.append(rows.required(fields_, t, row, line))
+            # Checked with the log: only a streaming window's trailing padding may be empty.
+            times.append(rows.number(fields_, t, row, line))
             positions.append(rows.group(fields_, xyz, row, line))
         has_spin = math.isfinite(spin[0])
         landed = math.isfinite(land[0])

@@ -233,18 +233,35 @@ class RealWorld:
 
     Args:
         config: the world's settings (defaults: :class:`RealityConfig`).
+        lead: s, None for the paper's window (the camera's first ``n_points`` frames); a
+            number for a streaming window: the camera's every frame until ``lead`` seconds
+            before the ball reaches the hitting plane, when the robot commits to its stroke
+            (:func:`spinback.env.observe.observe_stream`; the world knows each ball's true
+            time to the plane, the policy sees only the frames and their stamps). A setting
+            of the lab (when it stops watching), not of the world file.
     """
 
-    def __init__(self, config: RealityConfig | None = None) -> None:
+    def __init__(self, config: RealityConfig | None = None, *, lead: float | None = None) -> None:
         self._config = config or RealityConfig()
         if not isinstance(self._config, RealityConfig):
             raise ValueError(f"config must be a RealityConfig, got {self._config!r}")
-        self._task = self._config.task_config()
+        task = self._config.task_config()
+        # TaskConfig checks the lead (None or seconds ≥ 0).
+        self._task = task if lead is None else dataclasses.replace(task, lead=lead)
 
     @property
     def config(self) -> RealityConfig:
         """The world's settings."""
         return self._config
+
+    @property
+    def lead(self) -> float | None:
+        """s, the streaming window's lead before the hitting plane (None: the paper's window)."""
+        return self._task.lead
+
+    def with_lead(self, lead: float | None) -> RealWorld:
+        """The same world watched with another window (``lead`` as in the constructor)."""
+        return RealWorld(self._config, lead=lead)
 
     def serve(self, n: int, rng: np.random.Generator) -> RealBalls:
         """Serve N balls, set their targets and take the camera's frames (steps 1-2)."""
@@ -309,7 +326,8 @@ class RealWorld:
         return out
 
     def request(self, balls: RealBalls, *, reveal_truth: bool = False) -> StrokeRequest:
-        """The policy's input: frames (stamped k/rate), targets, hitting plane.
+        """The policy's input: frames (stamped k/rate; in a streaming window NaN-padded, with
+        their stamps and the lead), targets, hitting plane.
 
         Args:
             balls: the served balls.
@@ -413,9 +431,13 @@ class RealWorld:
         outcome = result.episode.outcome
         spin = result.spin_estimate
         has_spin = np.zeros(n, dtype=bool) if spin is None else np.all(np.isfinite(spin), axis=1)
+        if tasks.times is None:
+            times = np.broadcast_to(np.arange(k) * tasks.config.obs_interval, (n, k))
+        else:
+            times = tasks.times
         return StrokeLog(
             stroke=first_id + np.arange(n, dtype=np.int64),
-            times=np.broadcast_to(np.arange(k) * tasks.config.obs_interval, (n, k)),
+            times=times,
             positions=tasks.positions,
             y_hit=np.full(n, tasks.serves.y_hit),
             target=tasks.target,
