@@ -46,6 +46,7 @@ def test_the_lead_reaches_every_stage(study) -> None:
     assert [c["strokes"] for c in curve] == [0, 10, 20]
     chosen = next(c for c in curve if c["chosen"])
     assert DrlPolicy.load(out / chosen["run_dir"]).lead == LEAD
+    assert "every frame until 150 ms before the ball" in (out / "report.md").read_text()
 
 
 def test_the_logged_windows_are_streams_and_fine_tuning_reads_them(study) -> None:

@@ -59,7 +59,7 @@ def test_windows_end_before_the_decision(streamed) -> None:
     assert np.all(np.isnan(request.positions[pad]))
     # The paper's window of the same world is untouched.
     paper = world.with_lead(None)
-    assert paper.lead is None
+    assert paper.lead is None and paper.with_lead(None) is paper
     same = paper.serve(40, np.random.default_rng(3))
     assert same.tasks.times is None and same.tasks.positions.shape[1] == cam.n_points
 
@@ -80,7 +80,11 @@ def test_streaming_log_round_trips_through_csv(tmp_path: Path, streamed) -> None
     world, _ = streamed
     first, _ = world.play(FitPolicy(), 12, np.random.default_rng(5))
     second, _ = world.play(FitPolicy(), 9, np.random.default_rng(6), first_id=12)
-    log = StrokeLog.concatenate([first, second])
+    # A batch of one ball has no padding of its own: the join pads it all the same.
+    single, _ = world.play(FitPolicy(), 1, np.random.default_rng(8), first_id=21)
+    assert not single.streaming
+    log = StrokeLog.concatenate([first, second, single])
+    assert log.streaming and len(log) == 22
     assert log.n_points == max(first.n_points, second.n_points)
     assert log.obs_dt == pytest.approx(world.config.camera.interval)
     path = tmp_path / "strokes.csv"

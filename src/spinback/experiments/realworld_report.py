@@ -283,12 +283,21 @@ def realworld_report(
         "",
     ]
     lines += world_lines(run.get("world") or {}, run.get("params") or {})
+    lab = run.get("lab") or {}
+    if lab.get("lead") is None:
+        window = f"{lab.get('n_points', '?')} frames"
+    else:
+        # A streaming window: every frame until the robot commits.
+        window = (
+            f"every frame until {1000 * lab['lead']:g} ms before the ball reaches the hitting "
+            "plane; the pre-training streams alike, and fit and traditional use the stream-fit "
+            "settings"
+        )
     lines += [
         "",
         "The policies see only the camera's frames, the stroke log and the calibration; the "
         "camera settings they use are the lab's "
-        f"({(run.get('lab') or {}).get('rate_hz', '?')} Hz, "
-        f"{(run.get('lab') or {}).get('n_points', '?')} frames).",
+        f"({lab.get('rate_hz', '?')} Hz, {window}).",
         "",
         "## η on the test strokes",
         "",

@@ -273,16 +273,13 @@ class StrokeLog:
     def concatenate(cls, logs: Sequence[StrokeLog]) -> StrokeLog:
         """Join logs (stroke ids must stay unique).
 
-        Logs of the paper's window must have the same number of frames; streaming logs are
-        padded (NaN times and positions) to the longest.
+        Logs with fewer frames than the longest are padded to it (:meth:`padded`), as the
+        batches of a streaming window, whose length depends on its balls, must be.
         """
         if not logs:
             raise ValueError("concatenate needs at least one log")
-        ks = {log.n_points for log in logs}
-        if len(ks) != 1:
-            if not any(log.streaming for log in logs):
-                raise ValueError(f"logs with different frame counts cannot be joined: {sorted(ks)}")
-            logs = [log.padded(max(ks)) for log in logs]
+        k = max(log.n_points for log in logs)
+        logs = [log.padded(k) for log in logs]
         return cls(
             **{f.name: np.concatenate([getattr(x, f.name) for x in logs]) for f in fields(cls)}
         )

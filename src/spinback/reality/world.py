@@ -260,7 +260,10 @@ class RealWorld:
         return self._task.lead
 
     def with_lead(self, lead: float | None) -> RealWorld:
-        """The same world watched with another window (``lead`` as in the constructor)."""
+        """The same world watched with another window (``lead`` as in the constructor); this
+        world itself when its window is that one already."""
+        if lead == self.lead:
+            return self
         return RealWorld(self._config, lead=lead)
 
     def serve(self, n: int, rng: np.random.Generator) -> RealBalls:
