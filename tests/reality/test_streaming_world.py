@@ -91,6 +91,9 @@ def test_streaming_log_round_trips_through_csv(tmp_path: Path, streamed) -> None
     write_strokes(path, log)
     back = read_strokes(path)
     assert back.streaming
+    request = back.request(lead=LEAD)
+    assert request.lead == LEAD and request.truth is None
+    np.testing.assert_array_equal(request.times, log.times)
     for name in StrokeLog.__dataclass_fields__:
         x, y = getattr(log, name), getattr(back, name)
         np.testing.assert_array_equal(x, y, err_msg=name)

@@ -229,7 +229,8 @@ class StrokeLog:
         given = np.isfinite(dt)
         if not given.any():
             raise ValueError("the frame interval needs at least one stroke with two frames")
-        step = float(np.mean(dt[given]))
+        # The paper's window (every stamp given) averages exactly as it always did.
+        step = float(np.mean(dt)) if given.all() else float(np.mean(dt[given]))
         off = given & (np.abs(dt - step) > 1e-6)
         if off.any():
             row = int(np.flatnonzero(off.any(axis=1))[0])
@@ -239,8 +240,13 @@ class StrokeLog:
             )
         return step
 
-    def request(self) -> StrokeRequest:
-        """The policies' input for these strokes (observations and targets; no truth)."""
+    def request(self, lead: float | None = None) -> StrokeRequest:
+        """The policies' input for these strokes (observations and targets; no truth).
+
+        Args:
+            lead: s, the lead the strokes' streaming windows were cut with (a log does not
+                record it); given, the request carries the frames' stamps as well.
+        """
         y_hit = np.unique(self.y_hit)
         if y_hit.size != 1:
             raise ValueError(f"the strokes use several hitting planes: {y_hit.tolist()}")
@@ -251,6 +257,8 @@ class StrokeLog:
             net_height=np.array(self.net_height),
             y_hit=float(y_hit[0]),
             truth=None,
+            times=None if lead is None else np.array(self.times),
+            lead=lead,
         )
 
     def outcome_record(self) -> ReturnOutcome:
