@@ -174,3 +174,25 @@ def test_the_physics_policy_fine_trains_from_its_own_strokes(tmp_path) -> None:
     assert result.strokes == 60
     tuned = DrlPolicy.load(tmp_path / "ft")
     assert len(tuned.decide(log.request()).command) == 60
+
+
+def test_a_run_folder_from_before_the_physics_learner_loads_as_the_paper_s(tmp_path) -> None:
+    """An older run's config.json has no ``encoder`` key: it is the paper's learner, and the
+    folder (its manifest consistent, as such a run wrote it) loads and decides as before."""
+    from spinback._util import manifest
+
+    config = TrainConfig.paper(group="100-1-1-3", **SMALL)
+    train(config, tmp_path / "run")
+    run = tmp_path / "run"
+    before = DrlPolicy.load(run)
+    data = json.loads((run / "config.json").read_text())
+    del data["encoder"], data["lead"], data["residual_sigmas"], data["residual_floor"]
+    del data["actor_prior_weight"]
+    (run / "config.json").write_text(json.dumps(data, indent=2) + "\n")
+    manifest.commit(run, ("config.json", "params.json", "encoder.pt", "policy.pt"))
+    assert TrainConfig.load(run / "config.json") == config
+    after = DrlPolicy.load(run)
+    params = BallParams()
+    tasks = sample_tasks(20, TaskConfig(group="100-1-1-3"), np.random.default_rng(4), params)
+    a, b = before.decide(tasks.request()), after.decide(tasks.request())
+    np.testing.assert_array_equal(a.command.velocity, b.command.velocity)

@@ -351,5 +351,13 @@ class TrainConfig:
 
     @classmethod
     def load(cls, path: str | Path) -> TrainConfig:
-        """Read a config written by :meth:`save` (validated)."""
-        return cls.from_dict(read_json(Path(path)))
+        """Read a config written by :meth:`save` (validated).
+
+        A file without an ``encoder`` key was written before the physics learner existed, when
+        every run was the paper's: it loads as ``encoder="paper"`` (its sizes are in the file),
+        so that older run folders keep loading and resuming as what they are.
+        """
+        data = read_json(Path(path))
+        if isinstance(data, dict) and "encoder" not in data:
+            data = {**data, "encoder": "paper"}
+        return cls.from_dict(data)
