@@ -10,16 +10,16 @@ any episode can be drawn afterwards (:func:`~spinback.env.render.episode_scene`)
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from spinback.control.types import Policy, RacketCommand
-from spinback.env.episode import EpisodeResult, TaskBatch, TaskConfig, play, sample_tasks
+from spinback.env.episode import EpisodeResult, TaskBatch, TaskConfig
 from spinback.env.groups import Group, parse_group
 from spinback.env.render import EpisodeScene, episode_scene
-from spinback.experiments.evaluate import evaluation_rng
+from spinback.experiments.evaluate import stroked_batches, task_for_test_balls
 from spinback.experiments.metrics import EpisodeErrors
 from spinback.physics import BallParams, Failure
 
@@ -100,34 +100,21 @@ def stroke_test_balls(
         lead: s, a streaming window that ends ``lead`` before the hitting plane (None: the
             task's).
     """
-    if episodes < 1:
-        raise ValueError(f"episodes must be at least 1, got {episodes!r}")
     group = parse_group(group)
     params = params or BallParams()
-    task = replace(task or TaskConfig(), group=group)
-    if lead is not None:
-        task = replace(task, lead=lead)
-    rng = evaluation_rng(seed)
-    batches, parts = [], []
-    for start in range(0, episodes, batch):
-        n = min(batch, episodes - start)
-        tasks = sample_tasks(n, task, rng, params)
-        decision = policy.decide(tasks.request())
-        result = play(tasks, decision.command, params)
-        batches.append(_Batch(start, tasks, decision.command, result))
-        spin_error = None
-        if decision.spin_estimate is not None:
-            spin_error = decision.spin_estimate - tasks.hit.w
-        parts.append(
-            EpisodeErrors(
-                success=result.outcome.success,
-                failure=result.outcome.failure,
-                landing_error=result.landing_error,
-                net_height_error=result.net_height_error,
-                reward=result.reward,
-                spin_error=spin_error,
-            )
+    strokes = list(
+        stroked_batches(
+            policy,
+            group,
+            episodes=episodes,
+            seed=seed,
+            params=params,
+            task=task_for_test_balls(group, task, lead),
+            batch=batch,
         )
+    )
+    batches = [_Batch(b.start, b.tasks, b.decision.command, b.result) for b in strokes]
+    parts = [b.errors for b in strokes]
     return StrokedEpisodes(
         policy=policy.name,
         group=group.name,

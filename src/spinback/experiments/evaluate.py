@@ -6,6 +6,7 @@ of a comparison strokes exactly the same balls.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -16,8 +17,8 @@ from spinback._util.checks import check_integer
 from spinback._util.seeds import SeedStream, seed_sequence
 from spinback.control.estimate import STREAM_OUTLIER_SIGMA, FitConfig
 from spinback.control.policies import FitPolicy, OraclePolicy, TraditionalPolicy
-from spinback.control.types import PlannerName, Policy
-from spinback.env.episode import TaskConfig, play, sample_tasks
+from spinback.control.types import PlannerName, Policy, StrokeDecision
+from spinback.env.episode import EpisodeResult, TaskBatch, TaskConfig, play, sample_tasks
 from spinback.env.groups import Group, parse_group
 from spinback.experiments.metrics import EpisodeErrors, summarize
 from spinback.physics import BallParams
@@ -27,10 +28,13 @@ __all__ = [
     "POLICIES",
     "STREAM_OUTLIER_SIGMA",
     "Evaluation",
+    "StrokedBatch",
     "evaluate_policy",
     "evaluation_rng",
     "make_policy",
     "run_params",
+    "stroked_batches",
+    "task_for_test_balls",
 ]
 
 #: Policy names the command line accepts.
@@ -119,6 +123,79 @@ def make_policy(
     raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(POLICIES)}")
 
 
+@dataclass(frozen=True)
+class StrokedBatch:
+    """One batch of test balls, stroked and scored.
+
+    Attributes:
+        start: index of the batch's first ball among the test balls.
+        tasks: the balls.
+        decision: the policy's decision.
+        result: the simulated returns.
+        errors: their per-episode errors.
+    """
+
+    start: int
+    tasks: TaskBatch
+    decision: StrokeDecision
+    result: EpisodeResult
+    errors: EpisodeErrors
+
+
+def task_for_test_balls(
+    group: Group,
+    task: TaskConfig | None,
+    lead: float | None,
+    camera_interval: float | None = None,
+) -> TaskConfig:
+    """The episode setting of the test balls: ``task`` (the env's default) for ``group``,
+    with the streaming lead and camera interval when given."""
+    task = replace(task or TaskConfig(), group=group)
+    if lead is not None:
+        task = replace(task, lead=lead)
+    if camera_interval is not None:
+        task = replace(task, obs_interval=camera_interval)
+    return task
+
+
+def stroked_batches(
+    policy: Policy,
+    group: Group,
+    *,
+    episodes: int,
+    seed: int,
+    params: BallParams,
+    task: TaskConfig,
+    batch: int = 1000,
+) -> Iterator[StrokedBatch]:
+    """The seeded test balls of ``seed``, batch by batch, stroked by ``policy`` and scored:
+    the one loop behind :func:`evaluate_policy` and
+    :func:`~spinback.experiments.episodes.stroke_test_balls` (same balls, same outcomes).
+
+    Raises:
+        ValueError: ``episodes`` below 1.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be at least 1, got {episodes!r}")
+    rng = evaluation_rng(seed)
+    for start in range(0, episodes, batch):
+        tasks = sample_tasks(min(batch, episodes - start), task, rng, params)
+        decision = policy.decide(tasks.request())
+        result = play(tasks, decision.command, params)
+        spin_error = None
+        if decision.spin_estimate is not None:
+            spin_error = decision.spin_estimate - tasks.hit.w
+        errors = EpisodeErrors(
+            success=result.outcome.success,
+            failure=result.outcome.failure,
+            landing_error=result.landing_error,
+            net_height_error=result.net_height_error,
+            reward=result.reward,
+            spin_error=spin_error,
+        )
+        yield StrokedBatch(start, tasks, decision, result, errors)
+
+
 def evaluate_policy(
     policy: Policy,
     group: Group | str,
@@ -148,35 +225,15 @@ def evaluate_policy(
     Returns:
         An :class:`Evaluation`.
     """
-    if episodes < 1:
-        raise ValueError(f"episodes must be at least 1, got {episodes!r}")
     group = parse_group(group)
     params = params or BallParams()
-    task = replace(task or TaskConfig(), group=group)
-    if lead is not None:
-        task = replace(task, lead=lead)
-    if camera_interval is not None:
-        task = replace(task, obs_interval=camera_interval)
-    rng = evaluation_rng(seed)
-    parts = []
-    for start in range(0, episodes, batch):
-        n = min(batch, episodes - start)
-        tasks = sample_tasks(n, task, rng, params)
-        decision = policy.decide(tasks.request())
-        result = play(tasks, decision.command, params)
-        spin_error = None
-        if decision.spin_estimate is not None:
-            spin_error = decision.spin_estimate - tasks.hit.w
-        parts.append(
-            EpisodeErrors(
-                success=result.outcome.success,
-                failure=result.outcome.failure,
-                landing_error=result.landing_error,
-                net_height_error=result.net_height_error,
-                reward=result.reward,
-                spin_error=spin_error,
-            )
+    task = task_for_test_balls(group, task, lead, camera_interval)
+    parts = [
+        b.errors
+        for b in stroked_batches(
+            policy, group, episodes=episodes, seed=seed, params=params, task=task, batch=batch
         )
+    ]
     errors = EpisodeErrors.concatenate(parts)
     results = summarize(
         errors,
