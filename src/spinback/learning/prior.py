@@ -92,6 +92,17 @@ class PhysicsPrior:
     def __len__(self) -> int:
         return int(self.usable.shape[0])
 
+    def select(self, index: NDArray) -> PhysicsPrior:
+        """The prior of a subset of balls (boolean mask or integer index)."""
+        return PhysicsPrior(
+            hit=self.hit.select(index),
+            spin_std=self.spin_std[index],
+            usable=self.usable[index],
+            inputs=self.inputs[index],
+            lengths=self.lengths[index],
+            features=self.features[index],
+        )
+
 
 def physics_prior(
     positions: ArrayLike,

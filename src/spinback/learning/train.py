@@ -84,7 +84,7 @@ from spinback.learning.policy import (
     make_encoder,
     save_state,
 )
-from spinback.learning.prior import PhysicsPrior, physics_prior
+from spinback.learning.prior import physics_prior
 from spinback.physics import BallParams
 
 __all__ = ["LOG_COLUMNS", "Progress", "TrainResult", "task_config", "train"]
@@ -341,7 +341,7 @@ def _pretrain_physics(
     t_data = time.perf_counter() - start
     losses = pretrain(prior.inputs[learn], targets[learn], prior.lengths[learn])
 
-    held_prior = _select_prior(prior, held)
+    held_prior = prior.select(held)
     _, predicted = encoder.predicted_error(held_prior)
     before = np.abs(targets[held]).mean(axis=0)
     after = np.abs(targets[held] - predicted).mean(axis=0)
@@ -358,18 +358,6 @@ def _pretrain_physics(
         "final_loss": losses[-1] if losses else None,
         "data_s": t_data,
     }
-
-
-def _select_prior(prior: PhysicsPrior, index: np.ndarray) -> PhysicsPrior:
-    """The prior of a subset of balls."""
-    return PhysicsPrior(
-        hit=prior.hit.select(index),
-        spin_std=prior.spin_std[index],
-        usable=prior.usable[index],
-        inputs=prior.inputs[index],
-        lengths=prior.lengths[index],
-        features=prior.features[index],
-    )
 
 
 # ----------------------------------------------------------------------------------------------
