@@ -123,6 +123,16 @@ FrameOption = Annotated[
     ),
 ]
 
+#: ``--params``: the ball parameters of a run (a calibration's output).
+ParamsOption = Annotated[
+    Path | None, typer.Option(help="BallParams JSON (from spinback calibrate).")
+]
+#: ``--groups``: the study's groups, several values after one flag.
+GroupsOption = Annotated[
+    list[str] | None,
+    typer.Option("--groups", help="Groups W-nx-ny-nz (one flag, several values)."),
+]
+
 #: ``--topic``: the topic of a ROS 2 MCAP file.
 TopicOption = Annotated[
     str | None,

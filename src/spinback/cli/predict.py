@@ -10,6 +10,7 @@ import typer
 from spinback.calibrate import HIT_PLANE, predict_flight
 from spinback.cli._common import (
     FrameOption,
+    ParamsOption,
     TopicOption,
     UnitsOption,
     check_output,
@@ -76,9 +77,7 @@ def main(
         Path, typer.Option("--json", help="Write the prediction JSON here (- for stdout).")
     ],
     points: Annotated[int, typer.Option(min=3, help="Samples to fit, from the first.")] = 20,
-    params: Annotated[
-        Path | None, typer.Option(help="BallParams JSON (from spinback calibrate).")
-    ] = None,
+    params: ParamsOption = None,
     label: Annotated[
         str | None,
         typer.Option(help="Class whose spin prior (in --params) to use, e.g. topspin."),

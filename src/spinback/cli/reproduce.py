@@ -9,6 +9,8 @@ import typer
 from rich.progress import TaskID
 
 from spinback.cli._common import (
+    GroupsOption,
+    ParamsOption,
     check_run_folder,
     command_line,
     console,
@@ -43,10 +45,7 @@ def main(
         ),
     ] = 50_000,
     test_episodes: Annotated[int, typer.Option(min=1, help="Test balls per group.")] = 1_000,
-    groups: Annotated[
-        list[str] | None,
-        typer.Option("--groups", help="Groups W-nx-ny-nz (one flag, several values)."),
-    ] = None,
+    groups: GroupsOption = None,
     seed: Annotated[int, typer.Option(min=0, help="Run seed (one seed).")] = 0,
     seeds: Annotated[
         list[int] | None,
@@ -73,9 +72,7 @@ def main(
             "policy trained in it (twice the training time).",
         ),
     ] = True,
-    params: Annotated[
-        Path | None, typer.Option(help="BallParams JSON (from spinback calibrate).")
-    ] = None,
+    params: ParamsOption = None,
     train_config: Annotated[
         Path | None,
         typer.Option(help="JSON of TrainConfig fields to change for every group's training."),

@@ -9,6 +9,8 @@ import typer
 from rich.progress import TaskID
 
 from spinback.cli._common import (
+    GroupsOption,
+    ParamsOption,
     check_run_folder,
     command_line,
     console,
@@ -31,14 +33,9 @@ def main(
     test_episodes: Annotated[
         int, typer.Option(min=1, help="Test balls per group (the study's seeded balls).")
     ] = 1_000,
-    groups: Annotated[
-        list[str] | None,
-        typer.Option("--groups", help="Groups W-nx-ny-nz (one flag, several values)."),
-    ] = None,
+    groups: GroupsOption = None,
     seed: Annotated[int, typer.Option(min=0, help="Run seed (the study's: same test balls).")] = 0,
-    params: Annotated[
-        Path | None, typer.Option(help="BallParams JSON (from spinback calibrate).")
-    ] = None,
+    params: ParamsOption = None,
     train_config: Annotated[
         Path | None,
         typer.Option(

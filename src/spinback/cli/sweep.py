@@ -9,6 +9,8 @@ import typer
 from rich.table import Table
 
 from spinback.cli._common import (
+    GroupsOption,
+    ParamsOption,
     check_run_folder,
     command_line,
     console,
@@ -22,10 +24,7 @@ from spinback.experiments.sweep import BACKENDS, SweepConfig, format_mean_ci, pa
 
 def main(
     out: Annotated[Path, typer.Option(help="Sweep folder (resumable).")] = Path("runs/sweep"),
-    groups: Annotated[
-        list[str] | None,
-        typer.Option("--groups", help="Groups W-nx-ny-nz (one flag, several values)."),
-    ] = None,
+    groups: GroupsOption = None,
     seeds: Annotated[
         list[str] | None,
         typer.Option("--seeds", help="Seeds: N, N-M (inclusive) or N,M,... (default 0-9)."),
@@ -71,9 +70,7 @@ def main(
         int | None,
         typer.Option(min=1, help="Cells at a time on a local backend (default: the CPUs)."),
     ] = None,
-    params: Annotated[
-        Path | None, typer.Option(help="BallParams JSON (from spinback calibrate).")
-    ] = None,
+    params: ParamsOption = None,
 ) -> None:
     """Train and evaluate every (group, seed) cell on Ray or a process pool; mean ± 95 % CI."""
     check_run_folder(out)

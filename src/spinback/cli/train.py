@@ -8,7 +8,13 @@ from typing import Annotated, Any
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from spinback.cli._common import check_run_folder, console, load_params, read_json_object
+from spinback.cli._common import (
+    ParamsOption,
+    check_run_folder,
+    console,
+    load_params,
+    read_json_object,
+)
 
 #: The options' values when neither the option nor the --config file gives one.
 _DEFAULTS: dict[str, Any] = {
@@ -53,9 +59,7 @@ def main(
         int | None,
         typer.Option(min=0, help="Run seed (all randomness) [default: the config's, or 0]."),
     ] = None,
-    params: Annotated[
-        Path | None, typer.Option(help="BallParams JSON (from spinback calibrate).")
-    ] = None,
+    params: ParamsOption = None,
     config: Annotated[
         Path | None,
         typer.Option(help="TrainConfig JSON of further hyperparameters (any subset of fields)."),
