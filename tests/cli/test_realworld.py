@@ -51,7 +51,11 @@ def test_realworld_command_writes_the_study(tmp_path) -> None:
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
     data = json.loads((out / "results.json").read_text())
-    assert [r["policy"] for r in data["results"]] == list(POLICIES)
+    # fit-racket is there when the racket stage had enough returns to calibrate.
+    calibrated = data["run"]["racket_calibration"] is not None
+    assert [r["policy"] for r in data["results"]] == [
+        p for p in POLICIES if p != "fit-racket" or calibrated
+    ]
     assert data["run"]["seed"] == 1 and data["run"]["finetune_config"]["updates"] == 40
     assert [c["strokes"] for c in data["learning_curve"]] == [0, 10, 20]
     assert "learning curve" in res.output and "target" in res.output

@@ -37,6 +37,8 @@ TINY = RealWorldStudyConfig(
     validation_strokes=30,
     episodes=200,
     calibration_serves=12,
+    racket_strokes=15,
+    racket_fit={"min_strokes": 5},
     train_overrides=TINY_TRAIN,
     finetune={"updates": 60, "batch_size": 32},
 )
@@ -112,7 +114,8 @@ def test_diagnostics_reproduce_the_table(study) -> None:
     # The encoder is frozen: the same hitting-plane errors before and after fine-tuning.
     sim, tuned = payload["diagnostics"]["drl-sim"], payload["diagnostics"]["drl-finetuned"]
     assert sim["position_error_mean_m"] == tuned["position_error_mean_m"]
-    assert sim["eta_true_spin"] == tuned["eta_true_spin"]
+    if payload["run"]["chosen_round"]["stage"] == "pretrained":
+        assert sim["eta_true_spin"] == tuned["eta_true_spin"]
 
 
 def _first_frames_shared(a: np.ndarray, b: np.ndarray) -> bool:
@@ -223,8 +226,8 @@ def test_report_holds_the_numbers_and_figures_exist(study) -> None:
     assert ("Fine-tuning helps" in report) == helps
     for c in payload["learning_curve"]:
         assert (
-            f"| {c['strokes']} | {100 * c['validation_eta']:.1f} % | {100 * c['eta']:.1f} % |"
-            in report
+            f"| {c['strokes']} | {c['stage']} | {100 * c['validation_eta']:.1f} % | "
+            f"{100 * c['eta']:.1f} % |" in report
         )
     figures = sorted((out / "figures").glob("*.png"))
     assert {f.name for f in figures} == {
@@ -239,7 +242,7 @@ def test_report_holds_the_numbers_and_figures_exist(study) -> None:
 def test_rerun_with_other_settings_is_refused(study) -> None:
     out, _, _ = study
     with pytest.raises(ValueError, match="other settings"):
-        run_realworld(out, RealWorldStudyConfig(strokes=31, train_overrides=TINY_TRAIN))
+        run_realworld(out, dataclasses.replace(TINY, strokes=31))
 
 
 def test_checkpoint_with_another_camera_is_refused(tmp_path) -> None:
@@ -263,6 +266,10 @@ def test_bad_settings() -> None:
         RealWorldStudyConfig(finetune={"updatez": 3})
     with pytest.raises(ValueError, match="group"):
         RealWorldStudyConfig(group="fast")
+    with pytest.raises(ValueError, match="racket_strokes"):
+        RealWorldStudyConfig(racket_strokes=-1)
+    with pytest.raises(ValueError, match="landing_sigma"):
+        RealWorldStudyConfig(racket_fit={"landing_sigma": -1.0})
     with pytest.raises(ValueError, match="unknown LabCamera field"):
         RealWorldStudyConfig(lab={"fps": 200})
     with pytest.raises(ValueError, match="n_points"):

@@ -60,6 +60,14 @@ def main(
             "not used with --params).",
         ),
     ] = 100,
+    racket_strokes: Annotated[
+        int,
+        typer.Option(
+            min=0,
+            help="The first fine-tuning strokes, whose log calibrates the racket before the "
+            "actor is fine-tuned on the rest (0: no racket calibration).",
+        ),
+    ] = 100,
     train_config: Annotated[
         Path | None,
         typer.Option(help="JSON of TrainConfig fields to change for the pre-training."),
@@ -111,6 +119,7 @@ def main(
             group=group,
             episodes=episodes,
             calibration_serves=calibration_serves,
+            racket_strokes=racket_strokes,
             **fields,
         )
     except ValueError as exc:

@@ -86,6 +86,7 @@ from spinback.experiments.run_info import (
     software_versions,
 )
 from spinback.physics import BallParams
+from spinback.reality.racket_calibration import RacketFitConfig
 from spinback.reality.robot import CameraConfig
 from spinback.reality.world import RealityConfig, RealResult, RealWorld
 from spinback.reality.world_file import DEFAULT_WORLD, default_world, world_to_dict
@@ -219,6 +220,13 @@ class RealWorldStudyConfig:
         episodes: pre-training episodes in simulation.
         calibration_serves: serves watched by the camera to calibrate the physics before
             pre-training (0: plan with Table 1; ignored when the study is given ``params``).
+        racket_strokes: the first fine-tuning strokes, whose log calibrates the racket
+            coefficients of the deploy function's model
+            (:func:`spinback.reality.calibrate_racket`); the actor is then fine-tuned on the
+            strokes after them (:func:`spinback.experiments.online.finetune_online`). 0: no
+            racket calibration, the actor is fine-tuned on every stroke; ``strokes`` or more:
+            every round calibrates the racket, and the actor keeps its pre-training.
+        racket_fit: :class:`~spinback.reality.RacketFitConfig` fields of that calibration.
         train_overrides: further :class:`~spinback.learning.config.TrainConfig` fields of the
             pre-training (``group``, ``episodes``, ``seed`` and ``target_mode`` come from the
             study).
@@ -236,6 +244,8 @@ class RealWorldStudyConfig:
     group: str = "100-2-2-2"
     episodes: int = 50_000
     calibration_serves: int = 100
+    racket_strokes: int = 100
+    racket_fit: Mapping[str, Any] = field(default_factory=dict)
     train_overrides: Mapping[str, Any] = field(default_factory=dict)
     finetune: Mapping[str, Any] = field(default_factory=dict)
     lab: LabCamera = field(default_factory=LabCamera)
@@ -249,7 +259,7 @@ class RealWorldStudyConfig:
             object.__setattr__(self, "lab", from_fields(LabCamera, dict(self.lab)))
         if not isinstance(self.lab, LabCamera):
             raise ValueError(f"RealWorldStudyConfig.lab must be a LabCamera, got {self.lab!r}")
-        check_integers(self, ("seed", "calibration_serves"), minimum=0)
+        check_integers(self, ("seed", "calibration_serves", "racket_strokes"), minimum=0)
         object.__setattr__(self, "group", parse_group(self.group).name)
         fixed = sorted({"group", "episodes", "seed", "target_mode"} & set(self.train_overrides))
         if fixed:
@@ -259,6 +269,8 @@ class RealWorldStudyConfig:
             )
         object.__setattr__(self, "train_overrides", dict(self.train_overrides))
         object.__setattr__(self, "finetune", dict(self.finetune))
+        object.__setattr__(self, "racket_fit", dict(self.racket_fit))
+        self.racket_fit_config()
         self.train_config()  # validates the overrides (names the bad field)
         self.finetune_config()
 
@@ -294,9 +306,17 @@ class RealWorldStudyConfig:
 
         return FinetuneConfig.from_dict(dict(self.finetune))
 
+    def racket_fit_config(self) -> RacketFitConfig:
+        """The :class:`~spinback.reality.RacketFitConfig` of the racket stage."""
+        return from_fields(RacketFitConfig, dict(self.racket_fit))
+
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready."""
-        return json.loads(json.dumps(dataclasses.asdict(self) | {"lab": self.lab.to_dict()}))
+        """JSON-ready; the racket stage's fields only when there is one (a study without one
+        writes what it always wrote)."""
+        out = json.loads(json.dumps(dataclasses.asdict(self) | {"lab": self.lab.to_dict()}))
+        if not self.racket_strokes:
+            del out["racket_strokes"], out["racket_fit"]
+        return out
 
 
 def world_validation_rng(seed: int) -> np.random.Generator:
@@ -616,6 +636,12 @@ def _run_realworld(
     def play(policy: Policy, rng: np.random.Generator, n: int, truth: bool = False):
         return errors_of(world.play(policy, n, rng, reveal_truth=truth)[1])
 
+    # A streaming window gets the stream-fit settings (make_policy("stream-fit")): outliers
+    # dropped before the final fit; the paper's window the fit's (for_group, W ≥ 1 rad/s).
+    fit = FitConfig.for_window(
+        parse_group(config.group).spin_range, lab.noise_mm, streaming=lab.lead is not None
+    )
+
     # 1. Fine-tune; every round is scored on the validation strokes only.
     validation: dict[int, EpisodeErrors] = {}
 
@@ -635,20 +661,23 @@ def _run_realworld(
         params=params,
         evaluate=validation_eta,
         progress=(lambda done, total: progress("finetune", done, total)) if progress else None,
+        racket_strokes=config.racket_strokes,
+        racket_fit=config.racket_fit_config(),
+        fit=fit,
     )
-    rounds = [r.to_dict() | {"validation_eta": r.eta} for r in online.rounds]
+    rounds = [
+        r.to_dict() | {"validation_eta": r.eta, "round": i} for i, r in enumerate(online.rounds)
+    ]
     # 2. Choose the final policy on the validation strokes: the choice is fixed before any
     # test stroke is played.
     chosen = best_fine_tuned_round(rounds)
-    final_dir = Path(chosen["run_dir"])
-    drl_final = DrlPolicy.load(final_dir, params=params)
+
+    def round_policy(r: Mapping[str, Any]) -> DrlPolicy:
+        return DrlPolicy.load(Path(r["run_dir"]), params=BallParams.from_dict(r["params"]))
+
+    drl_final = round_policy(chosen)
 
     # 3. Test: every policy, and every round of the curve, once on the same test strokes.
-    # A streaming window gets the stream-fit settings (make_policy("stream-fit")): outliers
-    # dropped before the final fit; the paper's window the fit's (for_group, W ≥ 1 rad/s).
-    fit = FitConfig.for_window(
-        parse_group(config.group).spin_range, lab.noise_mm, streaming=lab.lead is not None
-    )
     policies: dict[str, Policy] = {
         "traditional": TraditionalPolicy(params, fit),
         "drl-sim": drl_sim,
@@ -657,8 +686,11 @@ def _run_realworld(
         "fit": FitPolicy(params, fit),
         "oracle": OraclePolicy(world.config.ball),
     }
+    if online.racket is not None:
+        # The fit with the racket the strokes calibrated: what the calibration alone gives.
+        policies["fit-racket"] = FitPolicy(online.racket.params, fit)
     errors: dict[str, EpisodeErrors] = {}
-    for i, name in enumerate(POLICIES):
+    for i, name in enumerate([p for p in POLICIES if p in policies]):
         if progress:
             progress("evaluate", i, len(POLICIES))
         errors[name] = play(
@@ -667,16 +699,12 @@ def _run_realworld(
     curve = []
     for r in rounds:
         folder = Path(r["run_dir"])
-        if folder == final_dir:
+        if r["round"] == chosen["round"]:
             e = errors["drl-finetuned"]
-        elif folder == run_dir:
+        elif r["round"] == 0:
             e = errors["drl-sim"]
         else:
-            e = play(
-                DrlPolicy.load(folder, params=params),
-                world_test_rng(config.seed),
-                config.test_strokes,
-            )
+            e = play(round_policy(r), world_test_rng(config.seed), config.test_strokes)
         curve.append(
             {
                 "strokes": r["strokes"],
@@ -685,15 +713,14 @@ def _run_realworld(
                 "validation_eta": r["validation_eta"],
                 "eta": float(np.mean(e.success)),
                 "within_0_2_m": within_fraction(e),
-                "chosen": folder == final_dir,
+                "chosen": r["round"] == chosen["round"],
                 "run_dir": _relative(folder, out),
+                "stage": r["stage"],
             }
         )
     diagnostics = {
-        name: diagnose(
-            DrlPolicy.load(folder, params=params), world, config.test_strokes, config.seed
-        )
-        for name, folder in (("drl-sim", run_dir), ("drl-finetuned", final_dir))
+        name: diagnose(policy, world, config.test_strokes, config.seed)
+        for name, policy in (("drl-sim", drl_sim), ("drl-finetuned", drl_final))
     }
     if progress:
         progress("evaluate", len(POLICIES), len(POLICIES))
@@ -718,8 +745,10 @@ def _run_realworld(
         for a, b in (
             ("drl-finetuned", "drl-sim"),
             ("drl-finetuned", "fit"),
+            ("drl-finetuned", "fit-racket"),
             ("drl-parabolic", "traditional"),
         )
+        if a in errors and b in errors
     }
     comparisons["within 0.2 m: drl-finetuned vs drl-sim"] = paired_comparison(
         within(errors["drl-finetuned"]), within(errors["drl-sim"])
@@ -727,9 +756,11 @@ def _run_realworld(
     figures_dir = out / "figures"
     figures_dir.mkdir(exist_ok=True)
     figures.figure_deviations(errors, figures_dir / "deviations.png")
-    figures.figure_errors({WORLD_GROUP: errors}, figures_dir / "errors_overlaid.png", POLICIES)
+    figures.figure_errors({WORLD_GROUP: errors}, figures_dir / "errors_overlaid.png", list(errors))
     baselines = {
-        p: float(np.mean(errors[p].success)) for p in ("traditional", "drl-sim", "fit", "oracle")
+        p: float(np.mean(errors[p].success))
+        for p in ("traditional", "drl-sim", "fit", "fit-racket", "oracle")
+        if p in errors
     }
     figures.figure_learning_curve(curve, baselines, figures_dir / "learning_curve.png")
     drawn = [
@@ -762,7 +793,10 @@ def _run_realworld(
         "chosen_round": {
             "strokes": chosen["strokes"],
             "validation_eta": chosen["validation_eta"],
+            "stage": chosen["stage"],
         },
+        "racket_strokes": config.racket_strokes,
+        "racket_calibration": None if online.racket is None else online.racket.to_dict(),
         "comparisons": comparisons,
         "target": fine_tuning_target(results, comparisons, chosen["strokes"]),
         "paper": PAPER_REAL,

@@ -28,7 +28,15 @@ __all__ = [
 ]
 
 #: Policies of the study, in report order.
-POLICIES = ("traditional", "drl-sim", "drl-finetuned", "drl-parabolic", "fit", "oracle")
+POLICIES = (
+    "traditional",
+    "drl-sim",
+    "drl-finetuned",
+    "drl-parabolic",
+    "fit",
+    "fit-racket",
+    "oracle",
+)
 #: The paper's real-robot figures (§V-B): η over its test strokes and the mean x landing
 #: deviation, m (72 mm and 209 mm: §VI).
 PAPER_REAL = {
@@ -78,6 +86,46 @@ def _calibration_lines(calibration: Mapping[str, Any] | None) -> list[str]:
         "",
         f"{calibration['recordings_used']} recordings, {calibration['samples']} frames "
         f"({calibration['outliers']} dropped as outliers), residual RMS x, y, z = {rms} mm.",
+    ]
+    return lines
+
+
+def _racket_lines(racket: Mapping[str, Any] | None, world: Mapping[str, Any]) -> list[str]:
+    """The report's racket-calibration section (empty without one)."""
+    if not racket:
+        return []
+    ball = world.get("ball") or {}
+    slope = (world.get("racket") or {}).get("e_r_slope")
+    bias0, bias1 = racket["landing_bias_before_m"], racket["landing_bias_after_m"]
+    rms0, rms1 = racket["landing_rms_before_m"], racket["landing_rms_after_m"]
+    lines = [
+        "",
+        f"## Racket calibration: {racket['strokes']} logged strokes",
+        "",
+        "`spinback.reality.calibrate_racket` fitted the racket coefficients of the planner's "
+        "model (Eqs. (7)-(11)) to the logged strokes' measured landings and net heights, "
+        "each stroke's hitting-plane state estimated by the trajectory fit from its frames, "
+        "with a prior at the study's values.",
+        "",
+        "| coefficient | fitted ± 1σ | prior (the study's) | world (truth) |",
+        "|---|---|---|---|",
+    ]
+    for name, c in racket["coefficients"].items():
+        truth = ball.get(name)
+        truth_text = "—" if truth is None else f"{truth:.4g}"
+        if name == "e_r" and slope:
+            truth_text += f" − {slope:g}·|u_n|"
+        lines.append(
+            f"| {name} | {c['fitted']:.4g} ± {c['sigma']:.2g} | {c['prior']:.4g} | {truth_text} |"
+        )
+    lines += [
+        "",
+        f"Median measured − predicted landing (x, y): {_vec([1e3 * x for x in bias0], 0)} mm "
+        f"under the prior, {_vec([1e3 * x for x in bias1], 0)} mm under the fit; RMS "
+        f"{_vec([1e3 * x for x in rms0], 0)} → {_vec([1e3 * x for x in rms1], 0)} mm. Net "
+        f"height: {1e3 * racket['net_bias_before_m']:.0f} → "
+        f"{1e3 * racket['net_bias_after_m']:.0f} mm. The fitted values are effective ones: "
+        "they absorb whatever systematic stroke error the three coefficients can mimic.",
     ]
     return lines
 
@@ -329,7 +377,7 @@ def realworld_report(
             + ("; round 0 is the pre-trained policy itself" if chosen.get("strokes") == 0 else "")
             + f"). Its test η: {_pct(final['eta'])}{_ci(final)}."
         )
-    for key in ("drl-finetuned vs drl-sim", "drl-finetuned vs fit"):
+    for key in ("drl-finetuned vs drl-sim", "drl-finetuned vs fit", "drl-finetuned vs fit-racket"):
         if key in comparisons:
             a, b = key.split(" vs ")
             lines += ["", "- " + _comparison_sentence(comparisons[key], a, b)]
@@ -368,18 +416,25 @@ def realworld_report(
         "",
         "## Learning curve",
         "",
-        "Each round's policy fine-tuned on all strokes so far, scored on the validation "
-        "strokes (used to choose) and once on the test strokes (reported, never used to "
-        "choose).",
+        (
+            f"The first {run.get('racket_strokes')} strokes calibrate the racket (stage "
+            "`racket`: the pre-trained actor deploying with the racket calibrated on all "
+            "strokes so far); each later round (stage `actor`) fine-tunes the pre-trained actor "
+            "on the strokes played after the racket stage, with that racket. "
+            if run.get("racket_strokes")
+            else "Each round's policy fine-tuned on all strokes so far. "
+        )
+        + "Every round is scored on the validation strokes (used to choose) and once on the "
+        "test strokes (reported, never used to choose).",
         "",
-        "| fine-tuning strokes | validation η | test η | test within 0.2 m | success of the "
-        "round's exploring strokes | chosen |",
-        "|---|---|---|---|---|---|",
+        "| fine-tuning strokes | stage | validation η | test η | test within 0.2 m | success "
+        "of the round's exploring strokes | chosen |",
+        "|---|---|---|---|---|---|---|",
     ]
     for c in curve:
         lines.append(
-            f"| {c['strokes']} | {_pct(c.get('validation_eta'))} | {_pct(c['eta'])} | "
-            f"{_pct(c.get('within_0_2_m'))} | {_pct(c['batch_success'])} | "
+            f"| {c['strokes']} | {c.get('stage', '—')} | {_pct(c.get('validation_eta'))} | "
+            f"{_pct(c['eta'])} | {_pct(c.get('within_0_2_m'))} | {_pct(c['batch_success'])} | "
             f"{'✓' if c.get('chosen') else ''} |"
         )
     lines += [
@@ -455,6 +510,15 @@ def realworld_report(
         "**drl-parabolic**: the final policy's spin with the parabolic plan.",
         "- **fit**: a physics fit of position, velocity and spin to the frames, then the "
         "aerodynamic plan, with the study's physics.",
+        *(
+            [
+                "- **fit-racket**: fit with the racket coefficients calibrated on the first "
+                f"{run.get('racket_strokes')} fine-tuning strokes (below): what the stroke "
+                "log's racket calibration gives without the DRL policy."
+            ]
+            if "fit-racket" in by
+            else []
+        ),
         "- **oracle**: the true hitting-plane state and the world's ball parameters "
         f"(aerodynamic model '{(run.get('world') or {}).get('ball', {}).get('aero', 'constant')}'"
         ")"
@@ -469,6 +533,7 @@ def realworld_report(
     ]
     lines += [f"![{Path(f).stem}]({f})" for f in figures]
     lines += _calibration_lines(run.get("calibration"))
+    lines += _racket_lines(run.get("racket_calibration"), run.get("world") or {})
     lines += ["", "## How this run was made", ""]
     lines.append(f"- command: `{run.get('command', '?')}`")
     lines.append(f"- seed: {run.get('seed', '?')}")

@@ -14,6 +14,13 @@ Imports physics, control, env and data; never learning.
 """
 
 from spinback.reality.racket import RacketConfig, effective_velocity, restitution
+from spinback.reality.racket_calibration import (
+    RacketCalibration,
+    RacketFitConfig,
+    TooFewStrokesError,
+    calibrate_racket,
+    predict_returns,
+)
 from spinback.reality.robot import (
     CameraConfig,
     Execution,
@@ -71,7 +78,9 @@ __all__ = [
     "TOPSPIN",
     "CameraConfig",
     "Execution",
+    "RacketCalibration",
     "RacketConfig",
+    "RacketFitConfig",
     "RealBalls",
     "RealResult",
     "RealWorld",
@@ -80,6 +89,8 @@ __all__ = [
     "ServingConfig",
     "SpinPreset",
     "StrokeLog",
+    "TooFewStrokesError",
+    "calibrate_racket",
     "deepmind_pool",
     "default_world",
     "draw_spins",
@@ -88,6 +99,7 @@ __all__ = [
     "load_world",
     "magnus_coefficient",
     "measure_outcome",
+    "predict_returns",
     "read_strokes",
     "restitution",
     "reward_from_log",
