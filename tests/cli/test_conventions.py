@@ -16,7 +16,7 @@ from spinback.cli._app import expand_repeated
 from spinback.cli.main import app
 
 COMMANDS = ["evaluate", "reproduce", "calibrate", "predict", "validate", "train", "finetune"]
-COMMANDS += ["realworld", "view", "sweep", "sb3"]
+COMMANDS += ["realworld", "view", "sweep", "sb3", "calibrate-racket"]
 
 
 def test_version_and_short_help() -> None:

@@ -37,6 +37,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "spinback.cli.calibrate",
         "Calibrate the flight and table-rebound coefficients; print them with uncertainties.",
     ),
+    "calibrate-racket": (
+        "spinback.cli.calibrate_racket",
+        "Calibrate the racket's rebound coefficients from a stroke log's measured outcomes.",
+    ),
     "predict": (
         "spinback.cli.predict",
         "Fit the first samples with the physics; predict the bounce and the hit state.",

@@ -117,6 +117,8 @@ TUNED_ON = (
     "FinetuneConfig's defaults, set while developing the fine-tuning in the coefficients-only "
     "world (RealityConfig's defaults)"
 )
+#: Where ``racket_strokes``' default was chosen (benchmarks/tune_racket.py).
+RACKET_TUNED_ON = {"seed": 100, "world": "model_error_world.json", "script": "tune_racket.py"}
 
 #: Group name written into the results objects of the stand-in world.
 WORLD_GROUP = "realworld"
@@ -796,6 +798,7 @@ def _run_realworld(
             "stage": chosen["stage"],
         },
         "racket_strokes": config.racket_strokes,
+        "racket_tuned_on": RACKET_TUNED_ON if config.racket_strokes else None,
         "racket_calibration": None if online.racket is None else online.racket.to_dict(),
         "comparisons": comparisons,
         "target": fine_tuning_target(results, comparisons, chosen["strokes"]),

@@ -456,6 +456,16 @@ def realworld_report(
                 else "; not the world reported here."
             ),
         ]
+    racket_tuned = run.get("racket_tuned_on")
+    if racket_tuned:
+        lines += [
+            "",
+            "The racket stage's default stroke count was chosen on seed "
+            f"{racket_tuned['seed']} of {racket_tuned['world']} (benchmarks/"
+            f"{racket_tuned['script']}: validation η of fit-racket); this run's seed is "
+            f"{run.get('seed')}"
+            + ("." if run.get("seed") != racket_tuned["seed"] else ", the tuning seed itself."),
+        ]
     pair = comparisons.get("drl-parabolic vs traditional")
     lines += [
         "",
