@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
+from spinback._util.io import atomic_write_text
 from spinback.cli._common import (
     check_run_folder,
     command_line,
@@ -15,8 +16,10 @@ from spinback.cli._common import (
     progress_bar,
     read_json_object,
     results_table,
+    write_json,
 )
 from spinback.experiments.realworld import RealWorldStudyConfig, run_realworld
+from spinback.physics import BallParams
 from spinback.reality import RealWorld
 from spinback.reality.world_file import DEFAULT_WORLD, load_world
 
@@ -30,6 +33,13 @@ def main(
         ),
     ] = 292,
     seed: Annotated[int, typer.Option(min=0, help="Run seed.")] = 0,
+    seeds: Annotated[
+        list[int] | None,
+        typer.Option(
+            help="Several seeds: one study per seed in OUT/seed-K, then OUT/summary.json and "
+            "summary.md (mean ± 95 % CI, paired tests pooled over the seeds)."
+        ),
+    ] = None,
     checkpoint: Annotated[
         Path | None,
         typer.Option(help="Pre-trained run to start from (default: pre-train in simulation)."),
@@ -110,6 +120,10 @@ def main(
             if stated.get("lead") is not None and stated["lead"] != lead:
                 raise ValueError(f"--lead {lead} and --lab's lead {stated['lead']} differ")
             fields["lab"] = {**stated, "lead": lead}
+        if seeds and seed != 0:
+            raise ValueError("give either --seed (one seed) or --seeds (several), not both")
+        if seeds and len(set(seeds)) != len(seeds):
+            raise ValueError(f"--seeds repeats a seed: {seeds}")
         config = RealWorldStudyConfig(
             strokes=strokes,
             stroke_batch=stroke_batch,
@@ -131,6 +145,40 @@ def main(
     except (OSError, ValueError) as exc:
         raise typer.BadParameter(str(exc), param_hint="--world") from exc
     command = command_line("realworld")
+    if not seeds:
+        payload = _study(out, config, checkpoint, ball, the_world, world_file, command)
+        _print_study(out, payload)
+        return
+    from dataclasses import replace
+
+    from spinback.experiments.realworld_seeds import seeds_markdown, summarize_seeds
+
+    folders = []
+    for k in seeds:
+        folder = out / f"seed-{k}"
+        console.print(f"seed {k}: {folder}")
+        payload = _study(
+            folder, replace(config, seed=k), checkpoint, ball, the_world, world_file, command
+        )
+        _print_study(folder, payload)
+        folders.append(folder)
+    summary = summarize_seeds(folders)
+    write_json(out / "summary.json", summary)
+    atomic_write_text(out / "summary.md", seeds_markdown(summary))
+    console.print(seeds_markdown(summary))
+    console.print(f"summary: {out / 'summary.md'}   {out / 'summary.json'}")
+
+
+def _study(
+    out: Path,
+    config: RealWorldStudyConfig,
+    checkpoint: Path | None,
+    ball: BallParams | None,
+    the_world: RealWorld,
+    world_file: Path,
+    command: str,
+) -> dict[str, Any]:
+    """One study, with its progress bars (a bad setting found on the way is a BadParameter)."""
     with progress_bar() as bar:
         tasks: dict[str, int] = {}
         labels = {
@@ -146,7 +194,7 @@ def main(
             bar.update(tasks[event], completed=done, total=total)
 
         try:
-            payload = run_realworld(
+            return run_realworld(
                 out,
                 config,
                 checkpoint=checkpoint,
@@ -158,6 +206,10 @@ def main(
             )
         except ValueError as exc:
             raise typer.BadParameter(str(exc)) from exc
+
+
+def _print_study(out: Path, payload: dict[str, Any]) -> None:
+    """The study's table, learning curve, target and where its files are."""
     console.print(results_table(payload["results"], title="spinback realworld: test strokes"))
     curve = " → ".join(
         f"{c['strokes']}: {100 * c['validation_eta']:.1f} / {100 * c['eta']:.1f} %"
