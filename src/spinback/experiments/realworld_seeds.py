@@ -72,7 +72,7 @@ def summarize_seeds(folders: Sequence[str | Path]) -> dict[str, Any]:
             entry["within_0_2_m"].append(float(r["within_0_2_m"]))
     everywhere = [p for p, v in by_policy.items() if len(v["eta"]) == len(runs)]
     order = [p for p in POLICIES if p in everywhere] + sorted(set(everywhere) - set(POLICIES))
-    policies = {
+    policies: dict[str, dict[str, Any]] = {
         p: {
             "eta": seed_summary(by_policy[p]["eta"]),
             "within_0_2_m": seed_summary(by_policy[p]["within_0_2_m"]),
@@ -95,7 +95,7 @@ def summarize_seeds(folders: Sequence[str | Path]) -> dict[str, Any]:
     final = policies.get("drl-finetuned")
     versus = comparisons.get("drl-finetuned vs drl-sim")
     strokes = [int(data["run"]["chosen_round"]["strokes"]) for _, data in runs]
-    target = None
+    target: dict[str, Any] | None = None
     if final is not None and "fit" in policies:
         checks = {
             "eta_reached": final["eta"]["mean"] >= TARGET_ETA,

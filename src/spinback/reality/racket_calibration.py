@@ -177,7 +177,7 @@ class RacketCalibration:
         }
 
 
-def _with(params: BallParams, theta: Sequence[float]) -> BallParams:
+def _with(params: BallParams, theta: Sequence[float] | FloatArray) -> BallParams:
     return params.replace(**{name: float(x) for name, x in zip(RACKET_FIELDS, theta, strict=True)})
 
 
