@@ -16,13 +16,16 @@ camera's frames, the stroke log and the calibration; the camera settings the lab
    pre-trained run is given.
 2. **Fine-tune online** (:func:`spinback.experiments.online.finetune_online`): ``strokes``
    strokes in rounds of ``stroke_batch``, with exploration noise, logged
-   (``finetune/strokes.csv``); every round's policy is scored on the **validation** strokes.
+   (``finetune/strokes.csv``): the first ``racket_strokes`` calibrate the racket
+   (:func:`spinback.reality.calibrate_racket`), the rest fine-tune the actor; every round's
+   policy is scored on the **validation** strokes.
 3. **Choose** the final policy on the validation η alone (:func:`best_fine_tuned_round`),
    before any test stroke is played.
 4. **Test** once on the same seeded test strokes (a third stream; same balls, targets, frames
    and robot errors for every policy): ``traditional`` (constant spin, parabolic plan),
    ``drl-sim`` (pre-trained only), ``drl-finetuned`` (the final policy), ``drl-parabolic`` (its
-   spin with the parabolic plan: the paper's comparison with ``traditional``), ``fit`` and
+   actor with the study's physics and the parabolic plan: the paper's comparison with
+   ``traditional``), ``fit``, ``fit-racket`` (fit with the stroke log's racket calibration) and
    ``oracle``; and every round of the learning curve. Paired comparisons on these strokes
    (:mod:`spinback.experiments.realworld_stats`) decide whether fine-tuning helps.
 
@@ -684,7 +687,12 @@ def _run_realworld(
         "traditional": TraditionalPolicy(params, fit),
         "drl-sim": drl_sim,
         "drl-finetuned": drl_final,
-        "drl-parabolic": dataclasses.replace(drl_final, planner="parabolic"),
+        # The paper's comparison is like for like: the final actor and traditional through
+        # the same racket-motion module with the same physics (the racket calibration is the
+        # aerodynamic plan's: what it absorbs, the parabolic plan errs differently).
+        "drl-parabolic": dataclasses.replace(
+            DrlPolicy.load(Path(chosen["run_dir"]), params=params), planner="parabolic"
+        ),
         "fit": FitPolicy(params, fit),
         "oracle": OraclePolicy(world.config.ball),
     }

@@ -475,8 +475,10 @@ def realworld_report(
         f"The paper (§V-B) tested its DRL policy on {drl_p['strokes']} strokes "
         f"(η {100 * drl_p['eta']:.1f} %) and the traditional method, the racket motion control "
         f"module with a constant spin, on {trad_p['strokes']} (η {100 * trad_p['eta']:.1f} %). "
-        "Here drl-parabolic is the final DRL policy's spin through the parabolic plan and "
-        "traditional the constant spin through the same plan, on the same test strokes.",
+        "Here drl-parabolic is the final DRL policy's actor through the parabolic plan and "
+        "traditional the constant spin through the same plan, both with the study's physics "
+        "(not the racket calibration, which belongs to the aerodynamic plan), on the same test "
+        "strokes.",
     ]
     if pair is not None:
         lines += ["", "- " + _comparison_sentence(pair, "drl-parabolic", "traditional")]
@@ -517,7 +519,8 @@ def realworld_report(
         "- **traditional**: the trajectory fit's position and velocity with a constant spin "
         "(`spinback.control.policies.TraditionalPolicy`) and the parabolic plan.",
         "- **drl-sim**: the pre-trained policy; **drl-finetuned**: the final policy (above); "
-        "**drl-parabolic**: the final policy's spin with the parabolic plan.",
+        "**drl-parabolic**: the final policy's actor with the parabolic plan and the study's "
+        "physics.",
         "- **fit**: a physics fit of position, velocity and spin to the frames, then the "
         "aerodynamic plan, with the study's physics.",
         *(
