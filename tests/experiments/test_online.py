@@ -70,6 +70,44 @@ def test_online_loop_plays_logs_and_records_the_curve(run, tmp_path) -> None:
         DrlPolicy.load(r.run_dir)
 
 
+def test_racket_stage_calibrates_then_the_actor_trains_on_the_strokes_after(run, tmp_path) -> None:
+    from spinback.reality import RacketFitConfig
+
+    world = _world()
+    out = tmp_path / "online"
+    result = finetune_online(
+        run,
+        world,
+        30,
+        out,
+        stroke_batch=10,
+        config=SMALL,
+        seed=5,
+        racket_strokes=20,
+        racket_fit=RacketFitConfig(min_strokes=5),
+    )
+    stages = [r.stage for r in result.rounds]
+    assert stages == ["pretrained", "racket", "racket", "actor"]
+    base = result.rounds[0].params
+    # Each racket round is the pre-trained actor with the racket calibrated on all strokes so
+    # far; only the racket coefficients move.
+    for k, r in enumerate(result.rounds[1:3], start=1):
+        assert r.run_dir == run and r.racket is not None and r.racket.strokes <= 10 * k
+        assert r.params == r.racket.params != base
+        assert r.params.replace(e_r=base.e_r, k_v=base.k_v, k_w=base.k_w) == base
+        saved = json.loads((out / "racket" / f"{k:02d}.json").read_text())
+        assert saved["params"] == r.params.to_dict()
+    # The actor round keeps the last racket and fine-tunes on the strokes after the stage.
+    last = result.rounds[-1]
+    assert last.params == result.rounds[2].params == result.params
+    assert result.racket is result.rounds[2].racket
+    info = json.loads((last.run_dir / "finetune.json").read_text())
+    assert info["result"]["strokes"] == 10 and info["stroke_ids"] == [20, 29]
+    assert DrlPolicy.load(last.run_dir, params=last.params).params == last.params
+    rows = list(csv.DictReader((out / "learning_curve.csv").read_text().splitlines()))
+    assert [r["stage"] for r in rows] == stages
+
+
 def test_exploring_policy_adds_clipped_noise(run) -> None:
     world = _world()
     request = world.request(world.serve(40, np.random.default_rng(4)))
