@@ -22,6 +22,13 @@ spin: the true S is below S_max, and the k_m this spin gives is a lower bound.
 
 One line per class goes to stdout: the fitted drag C_D, c, |v|, the fit's RMS residual, the
 wheel speeds, S_max, C_L and k_m at S_max; then the published gain's C_L at S = 0.2.
+
+``--ball-gun`` adds where the low gain comes from, on the MPI ball-gun recordings (a few
+minutes): :func:`spinback.calibrate.calibrate` of the constant model on the free flights only
+(``window="flight"``: k_d, k_m), of the constant model through the first bounce (k_d, k_m, e_n,
+μ), and of the spin-ratio lift through the bounce (k_d, k_m, 1/S_0, e_n, μ) started from a lift
+that saturates late (S_0 = 3, the candidate's start) and early (S_0 = 0.3). One line each: the
+fitted gains, S_0, the lift the model gives at S = 0.2 and 0.7, and the residual RMS.
 """
 
 from __future__ import annotations
@@ -70,6 +77,7 @@ def _first_bounce(z: np.ndarray, below: float = 0.85) -> int:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--per-class", type=int, default=20, help="recordings fitted per class")
+    parser.add_argument("--ball-gun", action="store_true", help="also the ball-gun calibrations")
     args = parser.parse_args()
     ball = BallParams()
     k_aero = ball.rho * ball.A / (2.0 * ball.m)
@@ -120,6 +128,60 @@ def main() -> None:
         )
     published = [round(k / (k_aero * ball.r) * PUBLISHED_S, 3) for k in PUBLISHED_K_M]
     print(json.dumps({"published_k_m": PUBLISHED_K_M, "C_L_at_S_0.2": published}))
+    if args.ball_gun:
+        _ball_gun()
+
+
+def _lift(params: BallParams, s: float) -> float:
+    """C_L of the params' lift at spin ratio s."""
+    if params.aero == "spin_ratio":
+        return params.C_m * s / (1.0 + s / params.S_0)
+    return params.C_m * s
+
+
+def _median_mm(values: np.ndarray) -> float | None:
+    """Median in mm of the finite values (None if there are none)."""
+    finite = values[np.isfinite(values)]
+    return round(1e3 * float(np.median(finite)), 2) if finite.size else None
+
+
+def _ball_gun() -> None:
+    """The ball gun's lift from its free flights and through its bounce (module docstring)."""
+    from spinback.calibrate import CalibrationConfig, calibrate, load_datasets
+
+    recordings = load_datasets()["mpi_pam_ball_trajectories"]
+    table1 = BallParams()
+    runs = (
+        ("constant, free flight", table1, CalibrationConfig(window="flight", fit=("k_d", "k_m"))),
+        ("constant, through the bounce", table1, CalibrationConfig()),
+    )
+    saturating = ("k_d", "k_m", "1/S_0", "e_n", "mu")
+    runs += tuple(
+        (
+            f"spin ratio, through the bounce, start S_0 = {s0:g}",
+            table1.replace(aero="spin_ratio", S_0=s0),
+            CalibrationConfig(fit=saturating),
+        )
+        for s0 in (3.0, 0.3)
+    )
+    for name, base, config in runs:
+        cal = calibrate(recordings, base, config=config)
+        fitted = cal.params
+        print(
+            json.dumps(
+                {
+                    "ball_gun": name,
+                    "recordings": cal.n_trajectories,
+                    "k_m": round(cal.estimates["k_m"][0], 4),
+                    "C_d": round(fitted.C_d, 3),
+                    "S_0": None if fitted.aero == "constant" else round(fitted.S_0, 3),
+                    "C_L_at_S_0.2": round(_lift(fitted, 0.2), 3),
+                    "C_L_at_S_0.7": round(_lift(fitted, 0.7), 3),
+                    "residual_rms_mm": [round(1e3 * x, 2) for x in cal.residual_rms],
+                    "per_recording_rms_median_mm": _median_mm(cal.per_trajectory_rms),
+                }
+            )
+        )
 
 
 if __name__ == "__main__":
