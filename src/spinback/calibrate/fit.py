@@ -655,7 +655,11 @@ def _result(prob: _Problem, sol: OptimizeResult, n_out: int) -> Calibration:
     }
     m3 = prob.mask3
     per_axis = np.sqrt(np.array([np.mean(resid[..., a][m3[..., a]] ** 2) for a in range(3)]))
-    per_traj = np.array([np.sqrt(np.mean(resid[i][m3[i]] ** 2)) for i in range(prob.n)])
+    # NaN for a recording with no sample in the window (e.g. a free-flight fit of a recording
+    # that starts at its bounce), without numpy's empty-mean warning.
+    per_traj = np.array(
+        [np.sqrt(np.mean(resid[i][m3[i]] ** 2)) if m3[i].any() else np.nan for i in range(prob.n)]
+    )
     states, spins, _ = prob.unpack(theta)
     return Calibration(
         params=params,
