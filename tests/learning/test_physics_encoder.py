@@ -96,6 +96,18 @@ def test_the_spin_map_and_its_inverse_agree() -> None:
     half = 3.0 * enc.prior.spin_std
     assert np.all(np.abs(spin - enc.prior.hit.w) <= half + 1e-9)
     np.testing.assert_allclose(enc.action(spin, spin_map), a, atol=1e-9)
+    # A ball without room (σ̂_ω = 0): its prior's spin, refitted to 1e-5 rad/s, is action 0,
+    # and any other spin no action of the actor's.
+    from dataclasses import replace
+
+    std = enc.prior.spin_std.copy()
+    std[0] = 0.0
+    stuck = replace(enc, prior=replace(enc.prior, spin_std=std))
+    nudged = spin.copy()
+    nudged[0] = enc.prior.hit.w[0] + 1e-5
+    np.testing.assert_array_equal(stuck.action(nudged, spin_map)[0], 0.0)
+    nudged[0] = enc.prior.hit.w[0] + 1.0
+    assert np.isinf(stuck.action(nudged, spin_map)[0]).all()
 
 
 def test_the_prior_reads_no_truth_and_marks_the_frames() -> None:

@@ -129,6 +129,10 @@ def fit_config(config: TrainConfig) -> FitConfig:
     return FitConfig.for_window(group.spin_range, group.noise_mm, streaming=config.lead is not None)
 
 
+#: rad/s, how far a spin may lie from a no-room prior's and still be that prior's (action 0).
+_SPIN_MATCH = 1e-3
+
+
 @dataclass(frozen=True)
 class SpinMap:
     """How the actor's a ∈ [−1, 1]³ becomes the spin the deploy function plans with.
@@ -185,7 +189,11 @@ class Encoded:
         half = spin_map.residual_sigmas * self.prior.spin_std + spin_map.residual_floor
         with np.errstate(divide="ignore", invalid="ignore"):
             a = (spin - self.prior.hit.w) / half
-        return np.where(half > 0, a, np.where(spin == self.prior.hit.w, 0.0, np.inf))
+        # Where the actor has no room (a ball whose fit is unusable: σ̂_ω = 0, no floor) every
+        # action gives the prior's spin; a spin that equals it up to the fit's own convergence
+        # (a refit of the same frames in another batch moves it by ~1e-6 rad/s) is action 0.
+        same = np.abs(spin - self.prior.hit.w) <= _SPIN_MATCH
+        return np.where(half > 0, a, np.where(same, 0.0, np.inf))
 
 
 def encode_observations(
