@@ -114,7 +114,7 @@ def _racket_lines(racket: Mapping[str, Any] | None, world: Mapping[str, Any]) ->
         truth = ball.get(name)
         truth_text = "—" if truth is None else f"{truth:.4g}"
         if name == "e_r" and slope:
-            truth_text += f" − {slope:g}·|u_n|"
+            truth_text += f" − {slope:g}·\\|u_n\\|"  # escaped: a table cell
         lines.append(
             f"| {name} | {c['fitted']:.4g} ± {c['sigma']:.2g} | {c['prior']:.4g} | {truth_text} |"
         )
