@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from spinback.experiments.metrics import EpisodeErrors
+from spinback.experiments.realworld import within
 from spinback.experiments.realworld_report import POLICIES, TARGET_ETA, TARGET_STROKES
 from spinback.experiments.realworld_stats import paired_comparison, seed_summary
 
@@ -39,11 +40,6 @@ PAIRS = (
     ("drl-finetuned", "drl-sim", "within_0_2_m"),
     ("drl-parabolic", "traditional", "eta"),
 )
-
-
-def _within(errors: EpisodeErrors, radius: float = 0.2) -> np.ndarray:
-    dist = np.linalg.norm(np.nan_to_num(errors.landing_error), axis=1)
-    return errors.success & (dist <= radius)
 
 
 def summarize_seeds(folders: Sequence[str | Path]) -> dict[str, Any]:
@@ -88,8 +84,8 @@ def summarize_seeds(folders: Sequence[str | Path]) -> dict[str, Any]:
         for folder, _ in runs:
             ea = EpisodeErrors.load(folder / f"errors_{a}.npz")
             eb = EpisodeErrors.load(folder / f"errors_{b}.npz")
-            xs.append(ea.success if what == "eta" else _within(ea))
-            ys.append(eb.success if what == "eta" else _within(eb))
+            xs.append(ea.success if what == "eta" else within(ea))
+            ys.append(eb.success if what == "eta" else within(eb))
         key = f"{a} vs {b}" if what == "eta" else f"within 0.2 m: {a} vs {b}"
         comparisons[key] = paired_comparison(np.concatenate(xs), np.concatenate(ys))
     final = policies.get("drl-finetuned")
