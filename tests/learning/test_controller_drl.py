@@ -78,15 +78,23 @@ def test_physics_drl_takes_the_controllers_fit_and_decides_as_the_batched_policy
     )
     req = tasks.request()
     ctl = StrokeController(PARAMS, policy=policy, fit=policy.fit, lead=0.15)
-    assert ctl._feeds_fit
+    assert ctl._feeds_fit and ctl._held_fit is not None
     calls = []
-    real = policy.hit_estimate_from_fit
+    real = ctl._held_fit
 
-    def spy(request, fit):  # type: ignore[no-untyped-def]
-        calls.append(fit)
-        return real(request, fit)
+    def spy(frames, held, n, model, fit_hit, hit_cov, cov_ok, usable, out):  # type: ignore[no-untyped-def]
+        # The estimate from the controller's buffers is hit_estimate_from_fit's of the
+        # request and OwnFit of the same frames (the model at the frames included).
+        real(frames, held, n, model, fit_hit, hit_cov, cov_ok, usable, out)
+        given = model[:n][held].copy()
+        own = ctl._own_fit(usable, cov_ok, held)  # flies θ over the frames again
+        np.testing.assert_array_equal(own.model[0], given)
+        theirs = policy.hit_estimate_from_fit(ctl.request(held), own)
+        flat = np.concatenate([theirs.t, theirs.p[0], theirs.v[0], theirs.w[0]])
+        np.testing.assert_array_equal(out, flat)
+        calls.append(n)
 
-    object.__setattr__(policy, "hit_estimate_from_fit", spy)
+    ctl._held_fit = spy
     dv, dp_sigma = [], []
     for i in range(len(tasks)):
         ctl.reset()

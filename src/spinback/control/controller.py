@@ -38,8 +38,10 @@ is an :class:`EstimatingPolicy` (a ``DrlPolicy``) gives its estimate, and the co
 planner plans it (its own ``decide`` would, to 1e-9); one that is also a
 :class:`FitFedPolicy` with the controller's fit settings (a ``DrlPolicy`` with the physics
 encoder) is handed the compiled fit of the frames (:class:`OwnFit`) instead of fitting them
-again, its command the batched policy's to the fit's tolerance. The uncertainty of a decision
-is always the compiled fit's.
+again, its command the batched policy's to the fit's tolerance; one that is a
+:class:`HeldFitPolicy` (the physics ``DrlPolicy`` of a streaming window) reads that fit in
+the controller's buffers with its own compiled networks, building no request. The
+uncertainty of a decision is always the compiled fit's.
 
 **A sliding window** (``window``, off by default): only the frames of the last ``window``
 seconds are fitted, the state moved to the oldest kept. The batched study fits every frame;
@@ -74,7 +76,7 @@ import dataclasses
 import json
 import math
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Protocol, get_args, runtime_checkable
@@ -106,6 +108,8 @@ __all__ = [
     "Decision",
     "EstimatingPolicy",
     "FitFedPolicy",
+    "HeldFitEstimator",
+    "HeldFitPolicy",
     "OwnFit",
     "StrokeController",
 ]
@@ -354,6 +358,28 @@ class FitFedPolicy(Protocol):
         ...
 
 
+#: A :class:`HeldFitPolicy`'s one-ball estimate over the controller's buffers: (frames (cap, 4)
+#: x, y, z m and t s, held (cap,) the request's frames among 0..n − 1, n, model (cap, 3) m the
+#: fitted flight at each frame, fit_hit (≥ 10,) the fit's hit t, p, v, ω, hit_cov (10, 10),
+#: cov_ok, usable, out (10,) ← the hit estimate t, p, v, ω) → None.
+HeldFitEstimator = Callable[
+    [FloatArray, NDArray[Any], int, FloatArray, FloatArray, FloatArray, bool, bool, FloatArray],
+    None,
+]
+
+
+@runtime_checkable
+class HeldFitPolicy(Protocol):
+    """A :class:`FitFedPolicy` with an allocation-free path for one ball: instead of a
+    request and an :class:`OwnFit`, its estimator reads the controller's buffers (no numpy
+    objects built per decision). The estimate is ``hit_estimate_from_fit``'s of the same
+    frames and fit."""
+
+    def held_fit_estimator(self, request: StrokeRequest) -> HeldFitEstimator | None:
+        """The estimator for requests like ``request`` (None: use ``hit_estimate_from_fit``)."""
+        ...
+
+
 def _as_tuple(x: Any) -> Any:
     return tuple(_as_tuple(v) for v in x) if isinstance(x, list | tuple) else x
 
@@ -571,7 +597,11 @@ class StrokeController:
         self._c = _Compiled(params, config)
         self._b = rt.RealtimeBuffers.allocate(config.max_frames, self._c.record)
         self._state = np.zeros(4)
+        self._hit_out = np.zeros(10)
         self.reset()
+        self._held_fit: HeldFitEstimator | None = None
+        if self._feeds_fit and isinstance(policy, HeldFitPolicy):
+            self._held_fit = policy.held_fit_estimator(self.request())
 
     # ----------------------------------------------------------------------------------------
     # What can be inspected
@@ -992,7 +1022,20 @@ class StrokeController:
             or now + cfg.camera_interval
             > t_hit - cfg.commit_lead + _NEXT_FRAME_SLACK * cfg.camera_interval
         )
-        if self._plans_for is not None:
+        if self._held_fit is not None:
+            # The decision's fit left θ's model at the frames in b.pos[0] (model_positions).
+            h = self._hit_out
+            self._held_fit(
+                b.frames, held, self._n, b.pos[0], out, b.hit_cov, bool(cov_ok),
+                bool(conv) and plane, h,
+            )  # fmt: skip
+            rt.plan_stroke_one(h[1:4], h[4:7], h[7:10], c.cp, c.c_plan, b)
+            command = _command(b.command)
+            hit_row = h.copy()
+            hit_t, hit_p, hit_v, hit_w = (
+                float(hit_row[0]), hit_row[None, 1:4], hit_row[None, 4:7], hit_row[None, 7:10]
+            )  # fmt: skip
+        elif self._plans_for is not None:
             request = self.request(held)
             if self._feeds_fit:
                 mine = self._own_fit(bool(conv) and plane, bool(cov_ok), held)
@@ -1014,18 +1057,7 @@ class StrokeController:
             self._no_command(why, final)
             return None
         else:
-            res = b.command.copy()
-            issue = np.array([int(res[14])], dtype=np.int8)
-            command = RacketCommand(
-                velocity=res[None, 0:3],
-                normal=res[None, 3:6],
-                alpha=res[6:7],
-                beta=res[7:8],
-                feasible=issue == 0,
-                issue=issue,
-                planned_v=res[None, 8:11],
-                residual_spin=res[None, 11:14],
-            )
+            command = _command(b.command)
             hit_state = out.copy()
             hit_t = t_hit
             hit_p = hit_state[None, rt.OUT_P : rt.OUT_P + 3]
@@ -1194,16 +1226,17 @@ def _speed(p0: Iterable[float], t0: float, p1: Iterable[float], t1: float) -> fl
     return d / (t1 - t0) if t1 > t0 else math.inf
 
 
-def _command(res: FloatArray) -> RacketCommand:
-    """The planner's output slots as a one-ball RacketCommand."""
+def _command(slots: FloatArray) -> RacketCommand:
+    """The planner's output slots as a one-ball RacketCommand (views of one copy)."""
+    res = slots.copy()
     issue = np.array([int(res[14])], dtype=np.int8)
     return RacketCommand(
-        velocity=res[None, 0:3].copy(),
-        normal=res[None, 3:6].copy(),
-        alpha=res[6:7].copy(),
-        beta=res[7:8].copy(),
+        velocity=res[None, 0:3],
+        normal=res[None, 3:6],
+        alpha=res[6:7],
+        beta=res[7:8],
         feasible=issue == CommandIssue.OK,
         issue=issue,
-        planned_v=res[None, 8:11].copy(),
-        residual_spin=res[None, 11:14].copy(),
+        planned_v=res[None, 8:11],
+        residual_spin=res[None, 11:14],
     )

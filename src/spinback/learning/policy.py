@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from spinback._util import manifest
 from spinback._util.io import atomic_write_bytes
-from spinback.control.controller import OwnFit
+from spinback.control.controller import HeldFitEstimator, OwnFit
 from spinback.control.estimate import FitConfig
 from spinback.control.planner import plan_stroke
 from spinback.control.policies import flag_unusable
@@ -36,12 +36,15 @@ from spinback.control.types import (
     StrokeRequest,
 )
 from spinback.env.groups import parse_group
+from spinback.learning._inference import PhysicsNet, physics_hit, physics_hit_held
 from spinback.learning.agent import Actor
 from spinback.learning.config import EncoderKind, TrainConfig
 from spinback.learning.encoder import PhysicsEncoder, TrajectoryEncoder, normalise_positions
 from spinback.learning.nets import empty, torch_threads
 from spinback.learning.prior import PhysicsPrior, physics_prior, prior_of_fit, spin_of_action
 from spinback.physics import BallParams
+
+FloatArray = NDArray[np.float64]
 
 __all__ = [
     "ENCODER_FILE",
@@ -261,6 +264,9 @@ class DrlPolicy:
     spin_map: SpinMap | None = None
     fit: FitConfig | None = None
     lead: float | None = None
+    # The compiled single-ball path's export of the networks: [tensors, their versions,
+    # PhysicsNet].
+    _exported: list[Any] = field(default_factory=list, init=False, repr=False, compare=False)
 
     def _check(self, request: StrokeRequest) -> None:
         if self.lead is None:
@@ -326,6 +332,94 @@ class DrlPolicy:
         if not isinstance(self.encoder, PhysicsEncoder) or self.fit is None:
             return self.hit_estimate(request)
         self._check(request)
+        if self.lead is not None and request.times is not None and len(fit.usable) == 1:
+            return self._compiled_hit_from_fit(request, fit)
+        return self._torch_hit_from_fit(request, fit)
+
+    def _compiled_hit_from_fit(self, request: StrokeRequest, fit: OwnFit) -> HitState:
+        """:meth:`hit_estimate_from_fit` of one streaming ball, compiled
+        (:mod:`spinback.learning._inference`: the networks in float64, no torch)."""
+        net = self._physics_net()
+        out = np.empty(10)
+        hit = fit.hit
+        physics_hit(
+            np.ascontiguousarray(request.positions[0], dtype=np.float64),
+            np.ascontiguousarray(request.times[0], dtype=np.float64),  # type: ignore[index]
+            np.ascontiguousarray(fit.model[0], dtype=np.float64),
+            np.concatenate((hit.t[:1], hit.p[0], hit.v[0], hit.w[0])),
+            np.ascontiguousarray(fit.hit_std[0, 7:10], dtype=np.float64),
+            bool(fit.usable[0]),
+            net.w,
+            net.lay,
+            net.scratch,
+            net.rows,
+            out,
+        )
+        return HitState(t=out[0:1], p=out[None, 1:4], v=out[None, 4:7], w=out[None, 7:10])
+
+    def held_fit_estimator(self, request: StrokeRequest) -> HeldFitEstimator | None:
+        """The allocation-free form of :meth:`hit_estimate_from_fit` for a real-time
+        controller whose requests look like ``request`` (one ball; its frames are not read):
+        a function of the controller's own buffers (see
+        :class:`~spinback.control.controller.HeldFitPolicy`), or None where this policy has
+        none (the paper's encoder, a fixed window) or would refuse such a request."""
+        if not isinstance(self.encoder, PhysicsEncoder) or self.fit is None or self.lead is None:
+            return None
+        try:
+            self._check(request)
+        except ValueError:
+            return None
+        net = self._physics_net()
+        # One call now, so that the first decision does not load it from numba's cache.
+        physics_hit_held(
+            np.zeros((1, 4)), np.zeros(1, dtype=bool), 0, np.zeros((1, 3)), np.zeros(10),
+            np.zeros((10, 10)), False, False, net.w, net.lay, net.scratch, net.rows,
+            np.zeros(10),
+        )  # fmt: skip
+
+        def estimate(
+            frames: FloatArray,
+            held: NDArray[Any],
+            n: int,
+            model: FloatArray,
+            fit_hit: FloatArray,
+            hit_cov: FloatArray,
+            cov_ok: bool,
+            usable: bool,
+            out: FloatArray,
+        ) -> None:
+            net = self._physics_net()
+            physics_hit_held(
+                frames, held, n, model, fit_hit, hit_cov, cov_ok, usable, net.w, net.lay,
+                net.scratch, net.rows, out,
+            )  # fmt: skip
+
+        return estimate
+
+    def _physics_net(self) -> PhysicsNet:
+        """The networks exported for :mod:`spinback.learning._inference`; again after any
+        in-place change of their weights or buffers (training, ``load_state_dict``), which
+        bumps a tensor's version counter."""
+        held = self._exported
+        if held and tuple(t._version for t in held[0]) == held[1]:
+            return held[2]
+        assert self.fit is not None
+        tensors = (*self.encoder.parameters(), *self.encoder.buffers(), *self.actor.parameters())
+        spin_map = self.action_spin
+        net = PhysicsNet.of(
+            self.encoder,
+            self.actor,
+            y_hit=self.y_hit,
+            sigmas=spin_map.residual_sigmas,
+            floor=spin_map.residual_floor,
+            sigma=self.fit.position_sigma,
+        )
+        held[:] = [tensors, tuple(t._version for t in tensors), net]
+        return net
+
+    def _torch_hit_from_fit(self, request: StrokeRequest, fit: OwnFit) -> HitState:
+        """:meth:`hit_estimate_from_fit` in torch (float32), any number of balls."""
+        assert isinstance(self.encoder, PhysicsEncoder) and self.fit is not None
         spin_std = fit.hit_std[:, 7:10]
         prior = prior_of_fit(
             request.positions,
