@@ -6,8 +6,6 @@ estimation, non-learning policies), ``env`` (serves, observations, episodes, rew
 (recorded trajectories), ``experiments`` and ``cli``.
 """
 
-import importlib.abc
-import importlib.util
 import sys
 from typing import Any
 
@@ -33,12 +31,19 @@ def _register_env() -> None:
         )
 
 
-class _RegisterAfterGymnasium(importlib.abc.MetaPathFinder):
-    """Finds nothing itself: it lets ``import gymnasium`` run, then registers the env."""
+class _RegisterAfterGymnasium:
+    """Finds nothing itself: it lets ``import gymnasium`` run, then registers the env.
+
+    A meta path finder by its ``find_spec`` alone: subclassing ``importlib.abc.MetaPathFinder``
+    would import ``importlib.abc`` (and ``importlib.resources``, ``tempfile``, ...), a tenth of
+    a second of every ``spinback`` command's start.
+    """
 
     def find_spec(self, name: str, path: Any = None, target: Any = None) -> Any:
         if name != "gymnasium":
             return None
+        import importlib.util
+
         sys.meta_path.remove(self)
         spec = importlib.util.find_spec(name)
         if spec is None or spec.loader is None:
