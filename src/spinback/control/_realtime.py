@@ -1011,8 +1011,8 @@ def decide_frame(frames, used, n, fitted, theta, state, cf, c_fit, c_hit, cp, c_
     :func:`plan_stroke_one` (without: another policy plans, the fit gives the uncertainty).
 
     Returns:
-        (gated, converged, hit status, covariance ok, planned): ``b.out`` holds the hit,
-        ``b.command`` the command when ``planned``.
+        (gated, converged, hit status, covariance ok, planned, frames in the fit): ``b.out``
+        holds the hit, ``b.command`` the command when ``planned``.
     """
     span = n - 1
     grid = _on_grid(frames, used, span, cf[CF_OBS_DT])
@@ -1029,7 +1029,7 @@ def decide_frame(frames, used, n, fitted, theta, state, cf, c_fit, c_hit, cp, c_
         plan_stroke_one(
             out[OUT_P : OUT_P + 3], out[OUT_V : OUT_V + 3], out[OUT_W : OUT_W + 3], cp, c_plan, b
         )
-    return gated, conv, status, cov_ok, planned
+    return gated, conv, status, cov_ok, planned, _count(used, n)
 
 
 @_jit
@@ -1257,6 +1257,41 @@ def _shots(m, p, aims, v0, w0, spin_fixed, w_fixed, cp, c_plan, b, ev):
 
 
 @_jit
+def _newton_step(jac, rhs, step):
+    """step ← −J⁺ rhs for the 3×3 aim Jacobian (``planner._newton_step``'s pseudo-inverse).
+
+    A well-conditioned J (|det J| above 1e-6 of the product of its row norms, i.e. a condition
+    number below about 1e6) is inverted by its adjugate: the same step to ~1e-16 relative as
+    the SVD pseudo-inverse, without the LAPACK calls and their allocations (~8 µs each, three
+    or more per plan). Any other J takes ``np.linalg.pinv``, as the batched planner does.
+    """
+    a, b, c = jac[0, 0], jac[0, 1], jac[0, 2]
+    d, e, f = jac[1, 0], jac[1, 1], jac[1, 2]
+    g, h, k = jac[2, 0], jac[2, 1], jac[2, 2]
+    c00, c01, c02 = e * k - f * h, f * g - d * k, d * h - e * g
+    det = a * c00 + b * c01 + c * c02
+    rows = (
+        math.sqrt(a * a + b * b + c * c)
+        * math.sqrt(d * d + e * e + f * f)
+        * math.sqrt(g * g + h * h + k * k)
+    )
+    if math.isfinite(det) and math.isfinite(rows) and abs(det) > 1e-6 * rows:
+        # J⁻¹ = adj(J) / det, adj(J) the transposed cofactors.
+        c10, c11, c12 = c * h - b * k, a * k - c * g, b * g - a * h
+        c20, c21, c22 = b * f - c * e, c * d - a * f, a * e - b * d
+        r0, r1, r2 = rhs[0], rhs[1], rhs[2]
+        step[0] = -((c00 * r0 + c10 * r1 + c20 * r2) / det)
+        step[1] = -((c01 * r0 + c11 * r1 + c21 * r2) / det)
+        step[2] = -((c02 * r0 + c12 * r1 + c22 * r2) / det)
+        return step
+    pinv = np.linalg.pinv(jac)
+    full = -(pinv @ rhs)
+    for i in range(3):
+        step[i] = full[i]
+    return step
+
+
+@_jit
 def _size(rx, ry, rz):
     return max(math.hypot(rx, ry), abs(rz))
 
@@ -1311,8 +1346,7 @@ def _shoot(p, v_init, v0, w0, spin_fixed, w_fixed, tol, max_iter, cp, c_plan, b,
         if cur[10] == 0.0:
             jac[2, 0], jac[2, 1], jac[2, 2] = 0.0, 0.0, 1.0
             rhs[2] = aim[2] - h
-        pinv = np.linalg.pinv(jac)
-        step = -(pinv @ rhs)
+        step = _newton_step(jac, rhs, b.scratch[502:505])
         norm = math.sqrt(step[0] ** 2 + step[1] ** 2 + step[2] ** 2)
         scale = min(1.0, _MAX_AIM_STEP / max(norm, 1e-300)) * damping
         # planner._Shooter.limit: the trial's velocity moves by at most 3 m/s.

@@ -986,7 +986,7 @@ class StrokeController:
         self._due = True
         args = (c.cf, c.c_fit, c.c_hit, c.cp, c.c_plan, b)
         own = isinstance(policy, str)  # the compiled stream-fit plans; others plan themselves
-        gated, conv, status, cov_ok, planned = rt.decide_frame(
+        gated, conv, status, cov_ok, planned, n_used = rt.decide_frame(
             b.frames, b.used, self._n, self._fitted, b.theta, self._state, *args, own
         )
         if gated:
@@ -998,12 +998,12 @@ class StrokeController:
                 b.used[: self._n] = held
                 self._take_back()
                 held = b.used[: self._n].copy()
-                gated, conv, status, cov_ok, planned = rt.decide_frame(
+                gated, conv, status, cov_ok, planned, n_used = rt.decide_frame(
                     b.frames, b.used, self._n, False, b.theta, self._state, *args, own
                 )
         else:
             self._rejects = 0
-        self._n_used = int(b.used[: self._n].sum())
+        self._n_used = n_used
         # The decision's outlier rule is the decision's: the running fit keeps every frame it
         # held (a revision judges them again, as the batched fit of its frames would).
         decided_on = self._n_used
