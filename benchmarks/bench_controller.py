@@ -8,7 +8,11 @@ Figures (microseconds: median / p99 / max):
 * ``update``: every call of ``StrokeController.update`` that returned no decision;
 * ``decision``: the calls that returned one (estimate → plan → racket, the frame's own work
   included), for ``stream-fit`` and for a ``DrlPolicy`` (untrained networks of the trained
-  shapes: the latency is the same);
+  shapes: the networks cost the same; the plan of an untrained actor's spin may take more
+  Newton iterations): the paper's encoder (torch, then the compiled plan), the physics
+  encoder fed the controller's fit (its networks compiled, ``learning/_inference.py``, read
+  in the controller's buffers), and the physics encoder fitting the frames again (another
+  fit setting: the batched path);
 * ``first update``: a fresh process: ``from spinback import StrokeController``, construction,
   then the first ``update`` (numba's on-disk cache must exist: run once before);
 * agreement with the batched stream-fit: the controller's frames of each ball given to
@@ -21,6 +25,12 @@ first replay's raw times also hold what a shared machine adds (preemption by oth
 processes, several milliseconds at a time). Both are printed, with the load average. The
 targets: update p99 ≤ 100 µs, decision p99 ≤ 0.5 ms (stream-fit) and ≤ 1 ms (DRL), first
 update ≤ 1 s.
+
+Last measured (``--balls 150 --agreement 0``, 2 shared vCPUs at load 2.9-3.9; µs, median /
+p99 / max, min over replays): decision stream-fit 499 / 855 / 2660 (simulated), 355 / 571 /
+598 (recorded); physics DRL fed the fit 646 / 931 / 1042 (2451 / 7070 / 7691 before its
+networks were compiled, same run); paper-encoder DRL 1944 / 2706 / 2906; update 58 / 133 /
+181. docs/performance.md keeps the tables.
 """
 
 from __future__ import annotations
