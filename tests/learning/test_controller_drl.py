@@ -13,7 +13,7 @@ from spinback.env.episode import TaskConfig, sample_tasks
 from spinback.learning.agent import Actor
 from spinback.learning.encoder import PhysicsEncoder, TrajectoryEncoder
 from spinback.learning.nets import build
-from spinback.learning.policy import DrlPolicy
+from spinback.learning.policy import DrlPolicy, deploy
 from spinback.physics import BallParams
 
 PARAMS = BallParams()
@@ -28,6 +28,7 @@ def _policy() -> DrlPolicy:
 
 
 def test_drl_decision_is_its_own_decide_planned_compiled() -> None:
+    """The paper encoder's policy: its estimate compiled, planned by the compiled planner."""
     policy = _policy()
     tasks = sample_tasks(
         6, TaskConfig(group="100-1-1-3", lead=0.0), np.random.default_rng(2), PARAMS
@@ -52,9 +53,15 @@ def test_drl_decision_is_its_own_decide_planned_compiled() -> None:
             assert ctl.status == "declined" and not theirs.command.feasible[0]
             continue
         compared += 1
-        np.testing.assert_allclose(decision.command.velocity, theirs.command.velocity, atol=1e-9)
-        np.testing.assert_allclose(decision.command.normal, theirs.command.normal, atol=1e-9)
-        np.testing.assert_allclose(decision.hit.p, theirs.hit_estimate.p, atol=1e-12)
+        # The estimate: the compiled networks (float64) against decide's float32 torch ones.
+        hit, est = decision.hit, theirs.hit_estimate
+        for mine, batched in ((hit.p, est.p), (hit.v, est.v), (hit.w, est.w)):
+            np.testing.assert_allclose(mine, batched, rtol=2e-6, atol=1e-5)
+        # The command: that estimate planned by plan_stroke, to 1e-9.
+        planned = deploy(hit, hit.w, request.target, request.net_height, PARAMS)
+        np.testing.assert_allclose(decision.command.velocity, planned.velocity, atol=1e-9)
+        np.testing.assert_allclose(decision.command.normal, planned.normal, atol=1e-9)
+        np.testing.assert_allclose(decision.command.velocity, theirs.command.velocity, atol=1e-4)
         assert decision.policy == "drl"
     assert compared >= 1
 

@@ -1,4 +1,4 @@
-"""The compiled one-ball path of a physics-encoder policy against its torch networks."""
+"""The compiled one-ball paths of a DrlPolicy (physics and paper encoders) against torch."""
 
 from __future__ import annotations
 
@@ -12,7 +12,12 @@ from spinback.control.controller import OwnFit
 from spinback.control.estimate import FitConfig
 from spinback.control.types import HitState, StrokeRequest
 from spinback.learning.agent import Actor
-from spinback.learning.encoder import PhysicsEncoder, hit_targets
+from spinback.learning.encoder import (
+    PhysicsEncoder,
+    TrajectoryEncoder,
+    hit_targets,
+    normalise_positions,
+)
 from spinback.learning.nets import build
 from spinback.learning.policy import DrlPolicy, SpinMap
 from spinback.learning.prior import prior_of_fit, spin_of_action
@@ -161,3 +166,60 @@ def test_the_compiled_path_follows_changed_weights() -> None:
     after = _flat(policy.hit_estimate_from_fit(request, fit))
     assert np.abs(after - before).max() > 1e-3
     np.testing.assert_allclose(after, _torch_float64(policy, request, fit), rtol=0, atol=1e-9)
+
+
+def _paper_policy(seed: int) -> DrlPolicy:
+    g = torch.Generator().manual_seed(seed)
+    encoder = build(lambda: TrajectoryEncoder(50, (64, 64)), g).eval()
+    actor = build(lambda: Actor(50, (64, 64)), g).eval()
+    with torch.no_grad():
+        encoder.target_std.copy_(torch.rand(6, generator=g) + 0.5)
+        encoder.target_mean.copy_(0.1 * torch.randn(6, generator=g))
+    return DrlPolicy(encoder, actor, 200.0, 1.57, DT, 20, params=PARAMS)
+
+
+@pytest.mark.parametrize("dropped", [(), (0,), (7, 8), (19,), (0, 1, 18, 19)])
+def test_compiled_paper_encoder_equals_its_torch_networks_in_float64(dropped: tuple) -> None:
+    """The paper's encoder of one ball (dropped frames filled as fill_dropped fills them, at
+    either end too) against its networks in float64 on the inputs its float32 path gets."""
+    rng = np.random.default_rng(len(dropped))
+    t = np.arange(20) * DT
+    pos = np.column_stack([0.1 + 0.2 * t, -1.3 + 4.5 * t, 0.3 + 1.2 * t - 4.9 * t * t])
+    pos = pos + rng.normal(0.0, 0.002, pos.shape)
+    pos[list(dropped)] = np.nan
+    request = StrokeRequest(
+        positions=pos[None],
+        obs_dt=DT,
+        target=np.array([[0.0, -0.8]]),
+        net_height=np.array([0.3]),
+        y_hit=1.57,
+    )
+    for seed in range(2):
+        policy = _paper_policy(seed)
+        mine = _flat(policy.hit_estimate(request))
+        encoder = copy.deepcopy(policy.encoder).double()
+        actor = copy.deepcopy(policy.actor).double()
+        x = normalise_positions(pos[None], DT).astype(np.float64)
+        with torch.no_grad():
+            h, pred = encoder(torch.from_numpy(x))
+            si = encoder.to_si(pred).numpy()[0]
+            spin = actor(h).numpy()[0] * policy.spin_bound
+        ref = np.concatenate([si[5:6], [si[0], 1.57, si[1]], si[2:5], spin])
+        np.testing.assert_allclose(mine, ref, rtol=0, atol=1e-9)
+        theirs = _flat(policy.estimate(request)[1])  # the float32 torch path
+        np.testing.assert_allclose(mine, theirs, rtol=2e-6, atol=1e-5)
+
+
+def test_compiled_paper_encoder_refuses_what_the_numpy_path_refuses() -> None:
+    policy = _paper_policy(0)
+    pos = np.full((1, 20, 3), np.nan)
+    pos[0, 3] = (0.0, -1.0, 0.3)
+    request = StrokeRequest(
+        positions=pos,
+        obs_dt=DT,
+        target=np.array([[0.0, -0.8]]),
+        net_height=np.array([0.3]),
+        y_hit=1.57,
+    )
+    with pytest.raises(ValueError, match="valid frame"):
+        policy.hit_estimate(request)

@@ -13,7 +13,7 @@ module holds the same computation compiled (numba) for one ball:
   state and the standardised, clipped features);
 * the actor, and the spin of its action (:func:`~spinback.learning.prior.spin_of_action`).
 
-The weights are exported once into one float64 array (:class:`PhysicsNet`, with an int64
+The weights are exported once into one float64 array (:class:`PolicyNet`, with an int64
 table of where each matrix lies: a compiled call's argument types are then read in
 microseconds, as those of a few arrays); the arithmetic is
 float64 throughout, the inputs and features rounded to float32 first, as the torch path
@@ -33,7 +33,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["PhysicsNet", "physics_hit", "physics_hit_held"]
+__all__ = ["PolicyNet", "paper_hit", "physics_hit", "physics_hit_held"]
 
 FloatArray = NDArray[np.float64]
 
@@ -58,19 +58,20 @@ _jit = numba.njit(cache=True, fastmath=False, error_model="numpy")
 
 
 @dataclass(frozen=True)
-class PhysicsNet:
-    """A physics encoder and its actor as one float64 array, with their scratch.
+class PolicyNet:
+    """A policy's encoder and actor as one float64 array, with their scratch.
 
     Dense matrices are stored (in, out) (the transpose of torch's ``weight``), the LSTM's gate
     matrices (in, 4·hidden) in torch's gate order (input, forget, cell, output) with one bias
     (torch's two summed), so that every inner loop runs over independent outputs.
 
     Attributes:
-        w: every weight, the standardisations (the head's target std and mean, the residual
-            gate, the features' mean and std) and the settings (y_hit, spin map, σ).
+        w: every weight, the standardisations (the head's target std and mean; the physics
+            encoder's residual gate and the features' mean and std) and the settings (y_hit,
+            then the spin map and σ, or the spin bound).
         lay: int64, where each lies in ``w`` (the ``_L_*`` slots, then 4 per dense layer).
         scratch: float64 work space (the LSTM state, gates, agent state, layer outputs, the
-            LSTM's input frames, σ̂_ω).
+            LSTM's input frames, σ̂_ω, the filled positions).
         rows: (frames,) int64 work space (which frames the LSTM reads).
     """
 
@@ -80,7 +81,7 @@ class PhysicsNet:
     rows: NDArray[np.int64]
 
     @classmethod
-    def of(
+    def physics(
         cls,
         encoder: object,
         actor: object,
@@ -89,12 +90,33 @@ class PhysicsNet:
         sigmas: float,
         floor: float,
         sigma: FloatArray,
-    ) -> PhysicsNet:
+    ) -> PolicyNet:
         """Export a :class:`~spinback.learning.encoder.PhysicsEncoder` and its
         :class:`~spinback.learning.agent.Actor` (the caller holds torch; nothing here imports
         it: the tensors are read through ``detach().double().numpy()``), with the policy's
         plane ``y_hit`` m, spin map (``sigmas``, ``floor`` rad/s) and the fit's position σ
         (3,) m."""
+        return cls._export(
+            encoder,
+            actor,
+            int(encoder.frames),  # type: ignore[attr-defined]
+            [y_hit, sigmas, floor, *sigma],
+            physics=True,
+        )
+
+    @classmethod
+    def paper(
+        cls, encoder: object, actor: object, *, frames: int, y_hit: float, spin_bound: float
+    ) -> PolicyNet:
+        """Export the paper's :class:`~spinback.learning.encoder.TrajectoryEncoder` (it reads
+        ``frames`` positions) and its actor, with the plane ``y_hit`` m and the actor's
+        ``spin_bound`` rad/s."""
+        return cls._export(encoder, actor, frames, [y_hit, spin_bound], physics=False)
+
+    @classmethod
+    def _export(
+        cls, encoder: object, actor: object, frames: int, settings: list[float], *, physics: bool
+    ) -> PolicyNet:
         parts: list[FloatArray] = []
         size = 0
 
@@ -120,9 +142,8 @@ class PhysicsNet:
         if lstm.num_layers != 1 or lstm.bidirectional or not lstm.batch_first:
             raise ValueError("only a one-layer, one-way, batch-first LSTM is compiled")
         hidden, channels = int(lstm.hidden_size), int(lstm.input_size)
-        if channels != _CHANNELS:
-            raise ValueError(f"the physics encoder reads {_CHANNELS} channels, not {channels}")
-        frames = int(encoder.frames)  # type: ignore[attr-defined]
+        if channels != (_CHANNELS if physics else 3):
+            raise ValueError(f"an encoder of {channels} input channels is not compiled")
         lay = [0] * _L_LAYERS
         lay[_L_HIDDEN], lay[_L_CHANNELS], lay[_L_FRAMES] = hidden, channels, frames
         lay[_L_IH] = put(arr(lstm.weight_ih_l0).T)
@@ -131,11 +152,12 @@ class PhysicsNet:
         lay[_L_TARGET] = put(
             np.stack([arr(encoder.target_std), arr(encoder.target_mean)])  # type: ignore[attr-defined]
         )
-        lay[_L_GATE] = put(arr(encoder.residual_gate))  # type: ignore[attr-defined]
-        lay[_L_FEATURE] = put(
-            np.stack([arr(encoder.feature_mean), arr(encoder.feature_std)])  # type: ignore[attr-defined]
-        )
-        lay[_L_CFG] = put(np.concatenate([[y_hit, sigmas, floor], np.asarray(sigma)]))
+        if physics:
+            lay[_L_GATE] = put(arr(encoder.residual_gate))  # type: ignore[attr-defined]
+            lay[_L_FEATURE] = put(
+                np.stack([arr(encoder.feature_mean), arr(encoder.feature_std)])  # type: ignore[attr-defined]
+            )
+        lay[_L_CFG] = put(np.asarray(settings, dtype=np.float64))
         head = dense(encoder.head)  # type: ignore[attr-defined]
         act = dense(actor.net)  # type: ignore[attr-defined]
         lay[_L_HEAD], lay[_L_ACTOR] = len(head) // 4, len(act) // 4
@@ -144,7 +166,9 @@ class PhysicsNet:
         return cls(
             w=np.concatenate(parts),
             lay=np.array(lay + head + act, dtype=np.int64),
-            scratch=np.zeros(7 * hidden + _FEATURES + 2 * widest + frames * _CHANNELS + 3),
+            scratch=np.zeros(
+                7 * hidden + _FEATURES + 2 * widest + frames * _CHANNELS + 3 + 3 * frames
+            ),
             rows=np.zeros(frames, dtype=np.int64),
         )
 
@@ -263,7 +287,7 @@ def physics_hit(positions, stamps, model, fit_hit, spin_std, usable, w, lay, scr
         fit_hit: (≥ 10,) the fit's hit: t s, p (3) m, v (3) m/s, ω (3) rad/s.
         spin_std: (3,) rad/s, the one-sigma uncertainty of the hit spin.
         usable: the fit converged and reaches the plane.
-        w, lay, scratch, rows: a :class:`PhysicsNet`'s.
+        w, lay, scratch, rows: a :class:`PolicyNet`'s (of a physics encoder).
         out: (10,) ← the hit estimate: t, p (3), v (3), ω (3) (the actor's spin).
     """
     _request_rows(positions, stamps, lay[_L_FRAMES], rows)
@@ -287,7 +311,8 @@ def physics_hit_held(
         usable, w, lay, scratch, rows, out: as :func:`physics_hit`'s.
     """
     _held_rows(held, n, lay[_L_FRAMES], rows)
-    spin_std = scratch[scratch.shape[0] - 3 :]
+    at = scratch.shape[0] - 3 * lay[_L_FRAMES] - 3
+    spin_std = scratch[at : at + 3]
     for a in range(3):
         spin_std[a] = math.sqrt(max(hit_cov[7 + a, 7 + a], 0.0)) if cov_ok else 0.0
     _forward(
@@ -380,3 +405,119 @@ def _forward(positions, stamps, model, rows, fit_hit, spin_std, usable, w, lay, 
     sigmas, floor = w[cfg + _C_SIGMAS], w[cfg + _C_FLOOR]
     for a in range(3):
         out[7 + a] = fit_hit[7 + a] + (sigmas * spin_std[a] + floor) * action[a]
+
+
+#: m, m, m/s: encoder.POSITION_REFERENCE, POSITION_SCALE, VELOCITY_SCALE (the paper's input).
+_REF = (0.0, -1.0, 0.25)
+_SCALE = (0.5, 0.5, 0.25)
+_VSCALE = (2.0, 6.0, 2.0)
+
+
+@_jit
+def _present(positions, j):
+    """Frame j is not dropped: no NaN in its row (fill_dropped's test)."""
+    return not (
+        math.isnan(positions[j, 0]) or math.isnan(positions[j, 1]) or math.isnan(positions[j, 2])
+    )
+
+
+@_jit
+def paper_hit(positions, obs_dt, w, lay, scratch, out):
+    """The paper encoder's hit estimate and its actor's spin for one ball (``hit_estimate``).
+
+    Args:
+        positions: (frames, 3) m, the first ``frames`` grid frames (NaN rows: none).
+        obs_dt: s, the frame interval.
+        w, lay, scratch: a :class:`PolicyNet`'s (of the paper's encoder).
+        out: (10,) ← t, p (3), v (3), ω (3) (the actor's relative spin).
+
+    Returns:
+        False (``out`` untouched) where the numpy path raises instead: a wrong number of
+        frames, an infinite coordinate, fewer than two valid frames.
+    """
+    hidden, frames, widest = lay[_L_HIDDEN], lay[_L_FRAMES], lay[_L_WIDEST]
+    k = positions.shape[0]
+    if k != frames:
+        return False
+    h = scratch[0:hidden]
+    c = scratch[hidden : 2 * hidden]
+    gates = scratch[2 * hidden : 6 * hidden]
+    at = 6 * hidden + hidden + _FEATURES
+    ys = scratch[at : at + 2 * widest].reshape((2, widest))
+    at += 2 * widest
+    x = scratch[at : at + frames * 3].reshape((frames, 3))
+    p = scratch[scratch.shape[0] - 3 * frames :].reshape((frames, 3))
+    # fill_dropped: a NaN row is interpolated between the valid frames around it, or
+    # extrapolated along the two nearest at the ends.
+    n_valid, first, second, last = 0, -1, -1, -1
+    for j in range(k):
+        ok = True
+        for a in range(3):
+            if math.isinf(positions[j, a]):
+                return False
+            ok = ok and not math.isnan(positions[j, a])
+        if ok:
+            n_valid += 1
+            if first < 0:
+                first = j
+            elif second < 0:
+                second = j
+            last = j
+    if n_valid < 2:
+        return False
+    before_last = -1
+    for j in range(last - 1, -1, -1):
+        if _present(positions, j):
+            before_last = j
+            break
+    prev = -1
+    for j in range(k):
+        if _present(positions, j):
+            prev = j
+            for a in range(3):
+                p[j, a] = positions[j, a]
+            continue
+        nxt = k
+        for q in range(j + 1, k):
+            if _present(positions, q):
+                nxt = q
+                break
+        if prev < 0:
+            lo, hi = first, second
+        elif nxt >= k:
+            lo, hi = before_last, last
+        else:
+            lo, hi = prev, nxt
+        span = hi - lo if hi > lo else 1
+        frac = (j - lo) / span
+        for a in range(3):
+            p[j, a] = positions[lo, a] + frac * (positions[hi, a] - positions[lo, a])
+    # normalise_positions: the first position, then the frame-to-frame velocities (float32).
+    for a in range(3):
+        x[0, a] = _f32((p[0, a] - _REF[a]) / _SCALE[a])
+    for j in range(1, k):
+        for a in range(3):
+            x[j, a] = _f32((p[j, a] - p[j - 1, a]) / (obs_dt * _VSCALE[a]))
+    _lstm(x, w, lay, h, c, gates)
+    for j in range(hidden):
+        ys[0, j] = h[j]
+    layers = lay[_L_HEAD]
+    for q in range(layers):
+        _dense(w, lay, _L_LAYERS + 4 * q, ys[q % 2], ys[(q + 1) % 2], False, q < layers - 1)
+    pred = ys[layers % 2]
+    ts, cfg = lay[_L_TARGET], lay[_L_CFG]
+    si = (0, 1, 2, 3, 4, 5)
+    slot = (1, 3, 4, 5, 6, 0)  # x, z, vx, vy, vz, t → out
+    for q in si:
+        out[slot[q]] = pred[q] * w[ts + q] + w[ts + 6 + q]
+    out[2] = w[cfg + _C_Y_HIT]
+    first_actor = _L_LAYERS + 4 * layers
+    layers = lay[_L_ACTOR]
+    for q in range(layers):
+        src = h if q == 0 else ys[q % 2]
+        last_layer = q == layers - 1
+        _dense(w, lay, first_actor + 4 * q, src, ys[(q + 1) % 2], not last_layer, last_layer)
+    action = ys[layers % 2]
+    for a in range(3):
+        out[7 + a] = action[a] * w[cfg + 1]
+    return True

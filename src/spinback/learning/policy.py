@@ -36,7 +36,7 @@ from spinback.control.types import (
     StrokeRequest,
 )
 from spinback.env.groups import parse_group
-from spinback.learning._inference import PhysicsNet, physics_hit, physics_hit_held
+from spinback.learning._inference import PolicyNet, paper_hit, physics_hit, physics_hit_held
 from spinback.learning.agent import Actor
 from spinback.learning.config import EncoderKind, TrainConfig
 from spinback.learning.encoder import PhysicsEncoder, TrajectoryEncoder, normalise_positions
@@ -265,7 +265,7 @@ class DrlPolicy:
     fit: FitConfig | None = None
     lead: float | None = None
     # The compiled single-ball path's export of the networks: [tensors, their versions,
-    # PhysicsNet].
+    # PolicyNet].
     _exported: list[Any] = field(default_factory=list, init=False, repr=False, compare=False)
 
     def _check(self, request: StrokeRequest) -> None:
@@ -320,7 +320,23 @@ class DrlPolicy:
 
     def hit_estimate(self, request: StrokeRequest) -> HitState:
         """The hitting-plane estimate with the actor's spin: what :meth:`decide` deploys (a
-        real-time caller plans it with its own compiled planner)."""
+        real-time caller plans it with its own compiled planner).
+
+        One ball of the paper's encoder goes through the compiled networks
+        (:func:`spinback.learning._inference.paper_hit`: float64, no torch; the torch
+        networks in float64 to 1e-9); any other request through :meth:`estimate`.
+        """
+        if (
+            len(request) == 1
+            and request.times is None
+            and not isinstance(self.encoder, PhysicsEncoder)
+        ):
+            self._check(request)
+            net = self._net()
+            out = np.empty(10)
+            pos = np.ascontiguousarray(request.positions[0], dtype=np.float64)
+            if paper_hit(pos, float(request.obs_dt), net.w, net.lay, net.scratch, out):
+                return HitState(t=out[0:1], p=out[None, 1:4], v=out[None, 4:7], w=out[None, 7:10])
         return self.estimate(request)[1]
 
     def hit_estimate_from_fit(self, request: StrokeRequest, fit: OwnFit) -> HitState:
@@ -339,7 +355,7 @@ class DrlPolicy:
     def _compiled_hit_from_fit(self, request: StrokeRequest, fit: OwnFit) -> HitState:
         """:meth:`hit_estimate_from_fit` of one streaming ball, compiled
         (:mod:`spinback.learning._inference`: the networks in float64, no torch)."""
-        net = self._physics_net()
+        net = self._net()
         out = np.empty(10)
         hit = fit.hit
         physics_hit(
@@ -369,7 +385,7 @@ class DrlPolicy:
             self._check(request)
         except ValueError:
             return None
-        net = self._physics_net()
+        net = self._net()
         # One call now, so that the first decision does not load it from numba's cache.
         physics_hit_held(
             np.zeros((1, 4)), np.zeros(1, dtype=bool), 0, np.zeros((1, 3)), np.zeros(10),
@@ -388,7 +404,7 @@ class DrlPolicy:
             usable: bool,
             out: FloatArray,
         ) -> None:
-            net = self._physics_net()
+            net = self._net()
             physics_hit_held(
                 frames, held, n, model, fit_hit, hit_cov, cov_ok, usable, net.w, net.lay,
                 net.scratch, net.rows, out,
@@ -396,24 +412,33 @@ class DrlPolicy:
 
         return estimate
 
-    def _physics_net(self) -> PhysicsNet:
+    def _net(self) -> PolicyNet:
         """The networks exported for :mod:`spinback.learning._inference`; again after any
         in-place change of their weights or buffers (training, ``load_state_dict``), which
         bumps a tensor's version counter."""
         held = self._exported
         if held and tuple(t._version for t in held[0]) == held[1]:
             return held[2]
-        assert self.fit is not None
         tensors = (*self.encoder.parameters(), *self.encoder.buffers(), *self.actor.parameters())
         spin_map = self.action_spin
-        net = PhysicsNet.of(
-            self.encoder,
-            self.actor,
-            y_hit=self.y_hit,
-            sigmas=spin_map.residual_sigmas,
-            floor=spin_map.residual_floor,
-            sigma=self.fit.position_sigma,
-        )
+        if isinstance(self.encoder, PhysicsEncoder):
+            assert self.fit is not None
+            net = PolicyNet.physics(
+                self.encoder,
+                self.actor,
+                y_hit=self.y_hit,
+                sigmas=spin_map.residual_sigmas,
+                floor=spin_map.residual_floor,
+                sigma=self.fit.position_sigma,
+            )
+        else:
+            net = PolicyNet.paper(
+                self.encoder,
+                self.actor,
+                frames=self.n_points,
+                y_hit=self.y_hit,
+                spin_bound=spin_map.spin_bound,
+            )
         held[:] = [tensors, tuple(t._version for t in tensors), net]
         return net
 
