@@ -40,8 +40,10 @@ planner plans it (its own ``decide`` would, to 1e-9); one that is also a
 encoder) is handed the compiled fit of the frames (:class:`OwnFit`) instead of fitting them
 again, its command the batched policy's to the fit's tolerance; one that is a
 :class:`HeldFitPolicy` (the physics ``DrlPolicy`` of a streaming window) reads that fit in
-the controller's buffers with its own compiled networks, building no request. The
-uncertainty of a decision is always the compiled fit's.
+the controller's buffers with its own compiled networks, building no request. A planned
+policy with a ``warm_up`` method (a ``DrlPolicy``: its compiled networks) has it called at
+construction, so that the first decision does not load code. The uncertainty of a decision
+is always the compiled fit's.
 
 **A sliding window** (``window``, off by default): only the frames of the last ``window``
 seconds are fitted, the state moved to the oldest kept. The batched study fits every frame;
@@ -602,6 +604,9 @@ class StrokeController:
         self._held_fit: HeldFitEstimator | None = None
         if self._feeds_fit and isinstance(policy, HeldFitPolicy):
             self._held_fit = policy.held_fit_estimator(self.request())
+        warm_up = getattr(policy, "warm_up", None)
+        if self._plans_for is not None and callable(warm_up):
+            warm_up()  # a policy's own compiled path, loaded before the first frame
 
     # ----------------------------------------------------------------------------------------
     # What can be inspected

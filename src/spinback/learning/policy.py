@@ -385,13 +385,7 @@ class DrlPolicy:
             self._check(request)
         except ValueError:
             return None
-        net = self._net()
-        # One call now, so that the first decision does not load it from numba's cache.
-        physics_hit_held(
-            np.zeros((1, 4)), np.zeros(1, dtype=bool), 0, np.zeros((1, 3)), np.zeros(10),
-            np.zeros((10, 10)), False, False, net.w, net.lay, net.scratch, net.rows,
-            np.zeros(10),
-        )  # fmt: skip
+        self.warm_up()
 
         def estimate(
             frames: FloatArray,
@@ -411,6 +405,20 @@ class DrlPolicy:
             )  # fmt: skip
 
         return estimate
+
+    def warm_up(self) -> None:
+        """Export the networks and load the compiled one-ball path now (from numba's cache,
+        a tenth of a second in a fresh process), so that a real-time controller's first
+        decision does not wait for it."""
+        net = self._net()
+        out = np.zeros(10)
+        if isinstance(self.encoder, PhysicsEncoder):
+            physics_hit_held(
+                np.zeros((1, 4)), np.zeros(1, dtype=bool), 0, np.zeros((1, 3)), np.zeros(10),
+                np.zeros((10, 10)), False, False, net.w, net.lay, net.scratch, net.rows, out,
+            )  # fmt: skip
+        else:
+            paper_hit(np.zeros((self.n_points, 3)), self.obs_dt, net.w, net.lay, net.scratch, out)
 
     def _net(self) -> PolicyNet:
         """The networks exported for :mod:`spinback.learning._inference`; again after any
