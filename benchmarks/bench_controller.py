@@ -26,11 +26,13 @@ processes, several milliseconds at a time). Both are printed, with the load aver
 targets: update p99 ≤ 100 µs, decision p99 ≤ 0.5 ms (stream-fit) and ≤ 1 ms (DRL), first
 update ≤ 1 s.
 
-Last measured (``--balls 150 --agreement 0``, 2 shared vCPUs at load 2.9-3.9; µs, median /
-p99 / max, min over replays): decision stream-fit 499 / 855 / 2660 (simulated), 355 / 571 /
-598 (recorded); physics DRL fed the fit 646 / 931 / 1042 (2451 / 7070 / 7691 before its
-networks were compiled, same run); paper-encoder DRL 1944 / 2706 / 2906; update 58 / 133 /
-181. docs/performance.md keeps the tables.
+Last measured (``--balls 150 --agreement 0``, 2 shared vCPUs at load 4.2-5.1; µs, median /
+p99 / max, min over replays; the code without and with the compiled networks, back to back):
+decision stream-fit 621 / 4794 / 4932 → 527 / 839 / 915 (simulated), 564 / 821 / 896 →
+377 / 637 / 4653 (recorded); physics DRL fed the fit 2617 / 7570 / 7654 → 666 / 1076 / 4917
+(at load 2.9-3.9: 646 / 931 / 1042); paper-encoder DRL 2158 / 6806 / 7105 → 731 / 1221 /
+1388; update 58 / 127 / 185 → 62 / 125 / 4244.
+docs/performance.md keeps the tables.
 """
 
 from __future__ import annotations
