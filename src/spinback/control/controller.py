@@ -140,6 +140,10 @@ _PLAN_TOL = 1e-4  # m: plan_stroke's shooting tolerance
 _PLAN_MAX_ITER = 20  # Newton iterations per start (plan_aerodynamic's)
 _STROKE_TOL = 1e-3  # m: planner._STROKE_TOL
 _NEXT_FRAME_SLACK = 1e-9  # frames: a frame exactly at the cut belongs to it (frames_before)
+# Plain ints of the enums the decision compares with (an IntEnum's attribute and comparison
+# cost microseconds on the hot path).
+_PLANE = int(FlightStatus.PLANE)
+_OK = int(CommandIssue.OK)
 
 
 def _stream_fit() -> FitConfig:
@@ -961,7 +965,7 @@ class StrokeController:
     def _estimate(self, now: float, status: int, t_end: float, vy: float) -> None:
         """Take the running estimate of one frame: its time to hit, or why there is none."""
         cfg = self._config
-        plane = status == FlightStatus.PLANE
+        plane = status == _PLANE
         self._t_plane = t_end if plane else None
         self._time_to_hit = t_end - now if plane else None
         enough = self._n_used >= 2 * cfg.fit.min_points
@@ -1013,11 +1017,12 @@ class StrokeController:
         # held (a revision judges them again, as the batched fit of its frames would).
         decided_on = self._n_used
         b.used[: self._n] = held
-        held = held.astype(bool)
+        if not own:
+            held = held.astype(bool)
         out = b.out
-        now = b.frames[self._n - 1, 3]
+        now = float(b.frames[self._n - 1, 3])
         t_hit = float(out[rt.OUT_T])
-        plane = status == FlightStatus.PLANE
+        plane = status == _PLANE
         self._t_plane = t_hit if plane else None
         self._time_to_hit = t_hit - now if plane else None
         # Final: no revisions (commit = lead), or the next frame would come after the commit.
@@ -1068,7 +1073,7 @@ class StrokeController:
             hit_p = hit_state[None, rt.OUT_P : rt.OUT_P + 3]
             hit_v = hit_state[None, rt.OUT_V : rt.OUT_V + 3]
             hit_w = hit_state[None, rt.OUT_W : rt.OUT_W + 3]
-        if not command.feasible[0]:
+        if int(command.issue[0]) != _OK:
             issue_name = CommandIssue(int(command.issue[0])).name
             self._no_command(f"cannot be returned within the robot's limits ({issue_name})", final)
             return None
@@ -1240,7 +1245,7 @@ def _command(slots: FloatArray) -> RacketCommand:
         normal=res[None, 3:6],
         alpha=res[6:7],
         beta=res[7:8],
-        feasible=issue == CommandIssue.OK,
+        feasible=issue == _OK,
         issue=issue,
         planned_v=res[None, 8:11],
         residual_spin=res[None, 11:14],
