@@ -13,7 +13,7 @@ from spinback.env.episode import TaskConfig, sample_tasks
 from spinback.learning.agent import Actor
 from spinback.learning.encoder import PhysicsEncoder, TrajectoryEncoder
 from spinback.learning.nets import build
-from spinback.learning.policy import DrlPolicy
+from spinback.learning.policy import DrlPolicy, deploy
 from spinback.physics import BallParams
 
 PARAMS = BallParams()
@@ -28,6 +28,7 @@ def _policy() -> DrlPolicy:
 
 
 def test_drl_decision_is_its_own_decide_planned_compiled() -> None:
+    """The paper encoder's policy: its estimate compiled, planned by the compiled planner."""
     policy = _policy()
     tasks = sample_tasks(
         6, TaskConfig(group="100-1-1-3", lead=0.0), np.random.default_rng(2), PARAMS
@@ -52,9 +53,15 @@ def test_drl_decision_is_its_own_decide_planned_compiled() -> None:
             assert ctl.status == "declined" and not theirs.command.feasible[0]
             continue
         compared += 1
-        np.testing.assert_allclose(decision.command.velocity, theirs.command.velocity, atol=1e-9)
-        np.testing.assert_allclose(decision.command.normal, theirs.command.normal, atol=1e-9)
-        np.testing.assert_allclose(decision.hit.p, theirs.hit_estimate.p, atol=1e-12)
+        # The estimate: the compiled networks (float64) against decide's float32 torch ones.
+        hit, est = decision.hit, theirs.hit_estimate
+        for mine, batched in ((hit.p, est.p), (hit.v, est.v), (hit.w, est.w)):
+            np.testing.assert_allclose(mine, batched, rtol=2e-6, atol=1e-5)
+        # The command: that estimate planned by plan_stroke, to 1e-9.
+        planned = deploy(hit, hit.w, request.target, request.net_height, PARAMS)
+        np.testing.assert_allclose(decision.command.velocity, planned.velocity, atol=1e-9)
+        np.testing.assert_allclose(decision.command.normal, planned.normal, atol=1e-9)
+        np.testing.assert_allclose(decision.command.velocity, theirs.command.velocity, atol=1e-4)
         assert decision.policy == "drl"
     assert compared >= 1
 
@@ -78,15 +85,23 @@ def test_physics_drl_takes_the_controllers_fit_and_decides_as_the_batched_policy
     )
     req = tasks.request()
     ctl = StrokeController(PARAMS, policy=policy, fit=policy.fit, lead=0.15)
-    assert ctl._feeds_fit
+    assert ctl._feeds_fit and ctl._held_fit is not None
     calls = []
-    real = policy.hit_estimate_from_fit
+    real = ctl._held_fit
 
-    def spy(request, fit):  # type: ignore[no-untyped-def]
-        calls.append(fit)
-        return real(request, fit)
+    def spy(frames, held, n, model, fit_hit, hit_cov, cov_ok, usable, out):  # type: ignore[no-untyped-def]
+        # The estimate from the controller's buffers is hit_estimate_from_fit's of the
+        # request and OwnFit of the same frames (the model at the frames included).
+        real(frames, held, n, model, fit_hit, hit_cov, cov_ok, usable, out)
+        given = model[:n][held].copy()
+        own = ctl._own_fit(usable, cov_ok, held)  # flies θ over the frames again
+        np.testing.assert_array_equal(own.model[0], given)
+        theirs = policy.hit_estimate_from_fit(ctl.request(held), own)
+        flat = np.concatenate([theirs.t, theirs.p[0], theirs.v[0], theirs.w[0]])
+        np.testing.assert_array_equal(out, flat)
+        calls.append(n)
 
-    object.__setattr__(policy, "hit_estimate_from_fit", spy)
+    ctl._held_fit = spy
     dv, dp_sigma = [], []
     for i in range(len(tasks)):
         ctl.reset()

@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from spinback._util import manifest
 from spinback._util.io import atomic_write_bytes
-from spinback.control.controller import OwnFit
+from spinback.control.controller import HeldFitEstimator, OwnFit
 from spinback.control.estimate import FitConfig
 from spinback.control.planner import plan_stroke
 from spinback.control.policies import flag_unusable
@@ -36,12 +36,15 @@ from spinback.control.types import (
     StrokeRequest,
 )
 from spinback.env.groups import parse_group
+from spinback.learning._inference import PolicyNet, paper_hit, physics_hit, physics_hit_held
 from spinback.learning.agent import Actor
 from spinback.learning.config import EncoderKind, TrainConfig
 from spinback.learning.encoder import PhysicsEncoder, TrajectoryEncoder, normalise_positions
 from spinback.learning.nets import empty, torch_threads
 from spinback.learning.prior import PhysicsPrior, physics_prior, prior_of_fit, spin_of_action
 from spinback.physics import BallParams
+
+FloatArray = NDArray[np.float64]
 
 __all__ = [
     "ENCODER_FILE",
@@ -269,6 +272,9 @@ class DrlPolicy:
     spin_map: SpinMap | None = None
     fit: FitConfig | None = None
     lead: float | None = None
+    # The compiled single-ball path's export of the networks: [tensors, their versions,
+    # PolicyNet].
+    _exported: list[Any] = field(default_factory=list, init=False, repr=False, compare=False)
 
     def _check(self, request: StrokeRequest) -> None:
         if self.lead is None:
@@ -322,7 +328,23 @@ class DrlPolicy:
 
     def hit_estimate(self, request: StrokeRequest) -> HitState:
         """The hitting-plane estimate with the actor's spin: what :meth:`decide` deploys (a
-        real-time caller plans it with its own compiled planner)."""
+        real-time caller plans it with its own compiled planner).
+
+        One ball of the paper's encoder goes through the compiled networks
+        (:func:`spinback.learning._inference.paper_hit`: float64, no torch; the torch
+        networks in float64 to 1e-9); any other request through :meth:`estimate`.
+        """
+        if (
+            len(request) == 1
+            and request.times is None
+            and not isinstance(self.encoder, PhysicsEncoder)
+        ):
+            self._check(request)
+            net = self._net()
+            out = np.empty(10)
+            pos = np.ascontiguousarray(request.positions[0], dtype=np.float64)
+            if paper_hit(pos, float(request.obs_dt), net.w, net.lay, net.scratch, out):
+                return HitState(t=out[0:1], p=out[None, 1:4], v=out[None, 4:7], w=out[None, 7:10])
         return self.estimate(request)[1]
 
     def hit_estimate_from_fit(self, request: StrokeRequest, fit: OwnFit) -> HitState:
@@ -334,6 +356,111 @@ class DrlPolicy:
         if not isinstance(self.encoder, PhysicsEncoder) or self.fit is None:
             return self.hit_estimate(request)
         self._check(request)
+        if self.lead is not None and request.times is not None and len(fit.usable) == 1:
+            return self._compiled_hit_from_fit(request, fit)
+        return self._torch_hit_from_fit(request, fit)
+
+    def _compiled_hit_from_fit(self, request: StrokeRequest, fit: OwnFit) -> HitState:
+        """:meth:`hit_estimate_from_fit` of one streaming ball, compiled
+        (:mod:`spinback.learning._inference`: the networks in float64, no torch)."""
+        net = self._net()
+        out = np.empty(10)
+        hit = fit.hit
+        physics_hit(
+            np.ascontiguousarray(request.positions[0], dtype=np.float64),
+            np.ascontiguousarray(request.times[0], dtype=np.float64),  # type: ignore[index]
+            np.ascontiguousarray(fit.model[0], dtype=np.float64),
+            np.concatenate((hit.t[:1], hit.p[0], hit.v[0], hit.w[0])),
+            np.ascontiguousarray(fit.hit_std[0, 7:10], dtype=np.float64),
+            bool(fit.usable[0]),
+            net.w,
+            net.lay,
+            net.scratch,
+            net.rows,
+            out,
+        )
+        return HitState(t=out[0:1], p=out[None, 1:4], v=out[None, 4:7], w=out[None, 7:10])
+
+    def held_fit_estimator(self, request: StrokeRequest) -> HeldFitEstimator | None:
+        """The allocation-free form of :meth:`hit_estimate_from_fit` for a real-time
+        controller whose requests look like ``request`` (one ball; its frames are not read):
+        a function of the controller's own buffers (see
+        :class:`~spinback.control.controller.HeldFitPolicy`), or None where this policy has
+        none (the paper's encoder, a fixed window) or would refuse such a request."""
+        if not isinstance(self.encoder, PhysicsEncoder) or self.fit is None or self.lead is None:
+            return None
+        try:
+            self._check(request)
+        except ValueError:
+            return None
+        self.warm_up()
+
+        def estimate(
+            frames: FloatArray,
+            held: NDArray[Any],
+            n: int,
+            model: FloatArray,
+            fit_hit: FloatArray,
+            hit_cov: FloatArray,
+            cov_ok: bool,
+            usable: bool,
+            out: FloatArray,
+        ) -> None:
+            net = self._net()
+            physics_hit_held(
+                frames, held, n, model, fit_hit, hit_cov, cov_ok, usable, net.w, net.lay,
+                net.scratch, net.rows, out,
+            )  # fmt: skip
+
+        return estimate
+
+    def warm_up(self) -> None:
+        """Export the networks and load the compiled one-ball path now (from numba's cache,
+        a tenth of a second in a fresh process), so that a real-time controller's first
+        decision does not wait for it."""
+        net = self._net()
+        out = np.zeros(10)
+        if isinstance(self.encoder, PhysicsEncoder):
+            physics_hit_held(
+                np.zeros((1, 4)), np.zeros(1, dtype=bool), 0, np.zeros((1, 3)), np.zeros(10),
+                np.zeros((10, 10)), False, False, net.w, net.lay, net.scratch, net.rows, out,
+            )  # fmt: skip
+        else:
+            paper_hit(np.zeros((self.n_points, 3)), self.obs_dt, net.w, net.lay, net.scratch, out)
+
+    def _net(self) -> PolicyNet:
+        """The networks exported for :mod:`spinback.learning._inference`; again after any
+        in-place change of their weights or buffers (training, ``load_state_dict``), which
+        bumps a tensor's version counter."""
+        held = self._exported
+        if held and tuple(t._version for t in held[0]) == held[1]:
+            return held[2]
+        tensors = (*self.encoder.parameters(), *self.encoder.buffers(), *self.actor.parameters())
+        spin_map = self.action_spin
+        if isinstance(self.encoder, PhysicsEncoder):
+            assert self.fit is not None
+            net = PolicyNet.physics(
+                self.encoder,
+                self.actor,
+                y_hit=self.y_hit,
+                sigmas=spin_map.residual_sigmas,
+                floor=spin_map.residual_floor,
+                sigma=self.fit.position_sigma,
+            )
+        else:
+            net = PolicyNet.paper(
+                self.encoder,
+                self.actor,
+                frames=self.n_points,
+                y_hit=self.y_hit,
+                spin_bound=spin_map.spin_bound,
+            )
+        held[:] = [tensors, tuple(t._version for t in tensors), net]
+        return net
+
+    def _torch_hit_from_fit(self, request: StrokeRequest, fit: OwnFit) -> HitState:
+        """:meth:`hit_estimate_from_fit` in torch (float32), any number of balls."""
+        assert isinstance(self.encoder, PhysicsEncoder) and self.fit is not None
         spin_std = fit.hit_std[:, 7:10]
         prior = prior_of_fit(
             request.positions,
