@@ -133,3 +133,22 @@ def test_too_few_strokes_are_refused() -> None:
 def test_bad_settings_name_the_field(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field.split("_")[0]):
         RacketFitConfig(**{field: value})
+
+
+def test_to_dict_is_strict_json_when_nothing_could_be_summarised() -> None:
+    """A calibration whose summaries are NaN (no predicted landing, a singular fit) still
+    writes strict JSON: None where there is no number."""
+    import json
+
+    _, log, truth = _exact_strokes(30, seed=7)
+    cal = calibrate_racket(log, BallParams(), TruthEstimator(truth))
+    broken = dataclasses.replace(
+        cal,
+        sigma={"e_r": float("nan"), "k_v": 0.1, "k_w": 1.0},
+        landing_bias_before=(float("nan"), float("nan")),
+        net_bias_after=float("inf"),
+    )
+    data = json.loads(json.dumps(broken.to_dict(), allow_nan=False))
+    assert data["coefficients"]["e_r"]["sigma"] is None
+    assert data["landing_bias_before_m"] == [None, None] and data["net_bias_after_m"] is None
+    assert data["coefficients"]["k_v"]["sigma"] == 0.1

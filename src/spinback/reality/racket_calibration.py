@@ -155,26 +155,40 @@ class RacketCalibration:
     config: RacketFitConfig
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready: the fitted and prior coefficients with σ, the residuals, the settings."""
-        return {
-            "params": self.params.to_dict(),
-            "coefficients": {
-                name: {
-                    "fitted": float(getattr(self.params, name)),
-                    "sigma": self.sigma[name],
-                    "prior": float(getattr(self.prior, name)),
-                }
-                for name in RACKET_FIELDS
-            },
-            "strokes": self.strokes,
-            "landing_bias_before_m": list(self.landing_bias_before),
-            "landing_bias_after_m": list(self.landing_bias_after),
-            "landing_rms_before_m": list(self.landing_rms_before),
-            "landing_rms_after_m": list(self.landing_rms_after),
-            "net_bias_before_m": self.net_bias_before,
-            "net_bias_after_m": self.net_bias_after,
-            "config": self.config.to_dict(),
-        }
+        """JSON-ready: the fitted and prior coefficients with σ, the residuals, the settings
+        (None for a value that could not be computed: no finite landing, a singular fit)."""
+        return _finite_or_none(
+            {
+                "params": self.params.to_dict(),
+                "coefficients": {
+                    name: {
+                        "fitted": float(getattr(self.params, name)),
+                        "sigma": self.sigma[name],
+                        "prior": float(getattr(self.prior, name)),
+                    }
+                    for name in RACKET_FIELDS
+                },
+                "strokes": self.strokes,
+                "landing_bias_before_m": list(self.landing_bias_before),
+                "landing_bias_after_m": list(self.landing_bias_after),
+                "landing_rms_before_m": list(self.landing_rms_before),
+                "landing_rms_after_m": list(self.landing_rms_after),
+                "net_bias_before_m": self.net_bias_before,
+                "net_bias_after_m": self.net_bias_after,
+                "config": self.config.to_dict(),
+            }
+        )
+
+
+def _finite_or_none(value: Any) -> Any:
+    """``value`` with every non-finite float inside it replaced by None (strict JSON)."""
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite_or_none(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def _with(params: BallParams, theta: Sequence[float] | FloatArray) -> BallParams:
@@ -298,6 +312,8 @@ def calibrate_racket(
         d_land = d_land[np.isfinite(d_land).all(axis=1)]
         d_net = (measured_net - net)[crossed]
         d_net = d_net[np.isfinite(d_net)]
+        if not d_land.size:  # no predicted return lands: nothing to summarise
+            return np.full(2, np.nan), np.full(2, np.nan), float("nan")
         return (
             np.median(d_land, axis=0),
             np.sqrt((d_land**2).mean(axis=0)),
