@@ -240,6 +240,19 @@ def _lstm(x, w, lay, h, c, gates):
 
 
 @_jit
+def _encode(x, w, lay, h, c, gates, ys):
+    """The LSTM over the input ``x``, then the head's layers (tanh between them) on its last
+    state; returns the head's output (a view of ``ys``)."""
+    _lstm(x, w, lay, h, c, gates)
+    for j in range(h.shape[0]):
+        ys[0, j] = h[j]
+    layers = lay[_L_HEAD]
+    for k in range(layers):
+        _dense(w, lay, _L_LAYERS + 4 * k, ys[k % 2], ys[(k + 1) % 2], False, k < layers - 1)
+    return ys[layers % 2]
+
+
+@_jit
 def _f32(x):
     """x rounded to float32, as the torch path hands its inputs to the networks."""
     return np.float64(np.float32(x))
@@ -356,14 +369,8 @@ def _forward(positions, stamps, model, rows, fit_hit, spin_std, usable, w, lay, 
             x[f, a] = _f32(r)
         x[f, 3] = 1.0 if valid else 0.0
         x[f, 4] = _f32(t / _TIME_SCALE) if valid else 0.0
-    _lstm(x, w, lay, h, c, gates)
-    # The head (tanh between its layers): the predicted error of the fit's hit state.
-    for j in range(hidden):
-        ys[0, j] = h[j]
-    layers = lay[_L_HEAD]
-    for k in range(layers):
-        _dense(w, lay, _L_LAYERS + 4 * k, ys[k % 2], ys[(k + 1) % 2], False, k < layers - 1)
-    pred = ys[layers % 2]
+    # The head's output: the predicted error of the fit's hit state.
+    pred = _encode(x, w, lay, h, c, gates, ys)
     # The fit's hit state (hit_targets: x, z, vx, vy, vz, t) plus the head's gated correction
     # in SI units, where the fit is usable.
     est = (fit_hit[1], fit_hit[3], fit_hit[4], fit_hit[5], fit_hit[6], fit_hit[0])
@@ -395,7 +402,7 @@ def _forward(positions, stamps, model, rows, fit_hit, spin_std, usable, w, lay, 
         z = (_f32(v) - w[fm + q]) / w[fm + _FEATURES + q]
         state[hidden + q] = min(max(z, -_FEATURE_CLIP), _FEATURE_CLIP)
     # The actor (ReLU between its layers, tanh after), and its spin.
-    first = _L_LAYERS + 4 * layers
+    first = _L_LAYERS + 4 * lay[_L_HEAD]  # the actor's layers follow the head's
     layers = lay[_L_ACTOR]
     for k in range(layers):
         src = state if k == 0 else ys[k % 2]
@@ -498,20 +505,14 @@ def paper_hit(positions, obs_dt, w, lay, scratch, out):
     for j in range(1, k):
         for a in range(3):
             x[j, a] = _f32((p[j, a] - p[j - 1, a]) / (obs_dt * _VSCALE[a]))
-    _lstm(x, w, lay, h, c, gates)
-    for j in range(hidden):
-        ys[0, j] = h[j]
-    layers = lay[_L_HEAD]
-    for q in range(layers):
-        _dense(w, lay, _L_LAYERS + 4 * q, ys[q % 2], ys[(q + 1) % 2], False, q < layers - 1)
-    pred = ys[layers % 2]
+    pred = _encode(x, w, lay, h, c, gates, ys)
     ts, cfg = lay[_L_TARGET], lay[_L_CFG]
     si = (0, 1, 2, 3, 4, 5)
     slot = (1, 3, 4, 5, 6, 0)  # x, z, vx, vy, vz, t → out
     for q in si:
         out[slot[q]] = pred[q] * w[ts + q] + w[ts + 6 + q]
     out[2] = w[cfg + _C_Y_HIT]
-    first_actor = _L_LAYERS + 4 * layers
+    first_actor = _L_LAYERS + 4 * lay[_L_HEAD]
     layers = lay[_L_ACTOR]
     for q in range(layers):
         src = h if q == 0 else ys[q % 2]
