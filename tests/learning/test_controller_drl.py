@@ -27,6 +27,19 @@ def _policy() -> DrlPolicy:
     return DrlPolicy(encoder, actor, 200.0, 1.57, 0.008, 20, params=PARAMS)
 
 
+def _feed(ctl: StrokeController, req, i: int):
+    """Ball i's frames, one update each from a reset, until the controller decides or stops
+    tracking; the decision or None."""
+    ctl.reset()
+    for k in range(req.times.shape[1]):
+        if not math.isfinite(req.times[i, k]):
+            return None
+        decision = ctl.update(req.times[i, k], req.positions[i, k])
+        if decision is not None or ctl.status != "tracking":
+            return decision
+    return None
+
+
 def test_drl_decision_is_its_own_decide_planned_compiled() -> None:
     """The paper encoder's policy: its estimate compiled, planned by the compiled planner."""
     policy = _policy()
@@ -38,14 +51,7 @@ def test_drl_decision_is_its_own_decide_planned_compiled() -> None:
     assert ctl.name == "drl" and ctl._plans_for is policy
     compared = 0
     for i in range(len(tasks)):
-        ctl.reset()
-        decision = None
-        for k in range(req.times.shape[1]):
-            if not math.isfinite(req.times[i, k]):
-                break
-            decision = ctl.update(req.times[i, k], req.positions[i, k])
-            if decision is not None or ctl.status != "tracking":
-                break
+        decision = _feed(ctl, req, i)
         request = ctl.request()
         assert request.positions.shape == (1, 20, 3) and request.times is None
         theirs = policy.decide(request)
@@ -104,14 +110,7 @@ def test_physics_drl_takes_the_controllers_fit_and_decides_as_the_batched_policy
     ctl._held_fit = spy
     dv, dp_sigma = [], []
     for i in range(len(tasks)):
-        ctl.reset()
-        decision = None
-        for k in range(req.times.shape[1]):
-            if not math.isfinite(req.times[i, k]):
-                break
-            decision = ctl.update(req.times[i, k], req.positions[i, k])
-            if decision is not None or ctl.status != "tracking":
-                break
+        decision = _feed(ctl, req, i)
         request = ctl.request()
         assert request.times is not None and request.positions.shape[1] > 20  # every frame
         theirs = policy.decide(request)
