@@ -9,7 +9,13 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from spinback.cli._common import check_output, console, load_params, write_json
+from spinback.cli._common import (
+    ParamsOption,
+    check_output,
+    console,
+    load_params,
+    write_json,
+)
 
 
 def main(
@@ -20,13 +26,7 @@ def main(
         Path,
         typer.Option(help="Write the calibration here: a BallParams JSON that --params reads."),
     ],
-    params: Annotated[
-        Path | None,
-        typer.Option(
-            help="The lab's BallParams JSON (spinback calibrate): the flight the strokes' "
-            "states are estimated with, and the racket prior (default Table 1)."
-        ),
-    ] = None,
+    params: ParamsOption = None,
     spin_range: Annotated[
         float, typer.Option(min=1.0, help="rad/s, the serves' spin range W (the fit's prior).")
     ] = 100.0,
@@ -43,7 +43,10 @@ def main(
         ),
     ] = None,
 ) -> None:
-    """Calibrate the racket's rebound coefficients from a stroke log's measured outcomes."""
+    """Calibrate the racket's rebound coefficients from a stroke log's measured outcomes.
+
+    ``--params`` holds the flight the strokes' states are estimated with and the racket's
+    prior (Table 1 by default)."""
     check_output(out, "--out", [*strokes, params])
     from spinback.control.estimate import FitConfig
     from spinback.control.policies import FitPolicy
