@@ -51,6 +51,8 @@ def test_refuses_a_short_log_and_a_missing_file(tmp_path) -> None:
     res = CliRunner().invoke(app, args)
     assert res.exit_code != 0 and "at least 20" in res.output and not out.exists()
     res = CliRunner().invoke(
-        app, ["calibrate-racket", "--strokes", str(tmp_path / "nope.csv"), "--out", str(out)]
+        app,
+        ["calibrate-racket", "--strokes", str(tmp_path / "nope.csv"), "--out", str(out)],
+        env={"COLUMNS": "300"},  # the path on one line of the error box
     )
     assert res.exit_code != 0 and "nope.csv" in res.output

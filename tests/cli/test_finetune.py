@@ -88,6 +88,7 @@ def test_finetune_command_names_a_broken_log(session, tmp_path) -> None:
     res = CliRunner().invoke(
         app,
         ["finetune", "--checkpoint", str(run), "--strokes", str(bad), "--out", str(tmp_path / "o")],
+        env={"COLUMNS": "300"},  # the path on one line of the error box
     )
     assert res.exit_code != 0 and "broken.csv" in res.output
 
