@@ -37,10 +37,27 @@ def study(tmp_path_factory):
         "300-1-1-3",
         "--train-config",
         str(cfg),
+        "--jobs",
+        "2",
     ]
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
     return out / "run", args
+
+
+def test_the_numbers_do_not_depend_on_the_worker_processes(study, tmp_path) -> None:
+    """The fixture's study ran its parts in 2 workers; in one process it is the same study."""
+    run_dir, args = study
+    serial = tmp_path / "serial"
+    changed = [*args]
+    changed[changed.index("--out") + 1] = str(serial)
+    changed[changed.index("--jobs") + 1] = "1"
+    res = CliRunner().invoke(app, changed)
+    assert res.exit_code == 0, res.output
+    a, b = (json.loads((d / "results.json").read_text()) for d in (run_dir, serial))
+    for key in ("results", "paper_setup", "streaming", "lead_curve", "seed_summary"):
+        assert a[key] == b[key], key
+    assert a["paired_tests"] == b["paired_tests"]
 
 
 def test_results_json_schema(study) -> None:

@@ -19,7 +19,12 @@ from spinback.cli._common import (
     read_json_object,
     results_table,
 )
-from spinback.experiments.reproduce import StudyConfig, groups_from_names, run_study
+from spinback.experiments.reproduce import (
+    StudyConfig,
+    default_jobs,
+    groups_from_names,
+    run_study,
+)
 
 
 def _seed_list(seed: int, seeds: list[int] | None, n_seeds: int | None) -> tuple[int, ...]:
@@ -100,6 +105,14 @@ def main(
             "same test balls) as the sb3-td3 column; needs the [baselines] extra.",
         ),
     ] = False,
+    jobs: Annotated[
+        int,
+        typer.Option(
+            min=0,
+            help="Worker processes for the study's parts (trainings, streaming sections); "
+            "0: one per core (at most 8). The numbers do not depend on it.",
+        ),
+    ] = 0,
 ) -> None:
     """Train the DRL policy per group, evaluate drl / traditional / fit / oracle, report."""
     check_run_folder(out)
@@ -151,7 +164,14 @@ def main(
                 bar.advance(overall)
 
         try:
-            results = run_study(out, config, params=ball, command=command, progress=progress)
+            results = run_study(
+                out,
+                config,
+                params=ball,
+                command=command,
+                progress=progress,
+                jobs=jobs or default_jobs(),
+            )
         except ValueError as exc:
             raise typer.BadParameter(str(exc)) from exc
     first = [r for r in results if r["seed"] == config.seed]

@@ -13,6 +13,11 @@ runs and their evaluations (``groups/<group>/``, the paper's set-up under
 the top: ``results.json`` (the results objects of docs/results.md, the mean ± 95 % interval
 over the seeds, the paired tests, how the run was made), ``report.md`` and ``figures/*.png``.
 
+The parts of a study (each seed and group's trainings and evaluations, the streaming section
+of each group, the lead curve) are independent: with ``jobs`` > 1 they run in that many spawned
+worker processes, each seeded as in one process, so the numbers do not depend on ``jobs``
+(tested); the report is then assembled from their folders as a resumed run would be.
+
 Re-running on the same folder skips the seeds and groups already evaluated and resumes an
 interrupted training from its last checkpoint. The study's settings are stored in
 ``study.json``; re-running with other settings on the same folder is refused rather than mixing
@@ -24,11 +29,16 @@ from __future__ import annotations
 import csv
 import inspect
 import json
+import os
 import time
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
+from functools import partial
+from multiprocessing import get_context
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from queue import Empty
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -57,6 +67,7 @@ __all__ = [
     "POLICIES",
     "SETUPS",
     "StudyConfig",
+    "default_jobs",
     "paper_setup_train_config",
     "run_study",
     "seed_summary",
@@ -546,6 +557,118 @@ def _setups(
     return out
 
 
+#: One independent part of a study: what it is, its seed and its group.
+_JobKind = Literal["group", "stream", "lead-curve"]
+
+
+def default_jobs() -> int:
+    """One worker per core this process may use, at most 8."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(8, cores))
+
+
+def _jobs(out: Path, config: StudyConfig) -> list[tuple[_JobKind, int, str]]:
+    """The parts of the study still to run: per seed and group its set-ups, per group of the
+    first seed its streaming section, and the lead curve."""
+    todo: list[tuple[_JobKind, int, str]] = []
+    for seed in config.run_seeds:
+        for group in config.groups:
+            group_dir = out / f"seed-{seed}" / "groups" / group
+            done = (group_dir / "evaluation.json").exists() and (
+                not config.paper_setup or (group_dir / "paper" / "evaluation.json").exists()
+            )
+            if config.with_sb3 or not done:
+                todo.append(("group", seed, group))
+    first_dir = out / f"seed-{config.seed}"
+    if config.stream_lead is not None:
+        todo += [
+            ("stream", config.seed, g)
+            for g in config.groups
+            if not (first_dir / "groups" / g / "stream.json").exists()
+        ]
+    if config.lead_curve and not (first_dir / "lead_curve.json").exists():
+        todo.append(("lead-curve", config.seed, config.lead_curve_group))
+    return todo
+
+
+def _run_job(
+    kind: _JobKind,
+    out: Path,
+    seed: int,
+    group: str,
+    config: StudyConfig,
+    params: BallParams,
+    events: Any,
+) -> None:
+    """Run one part in a worker, its progress events put on the ``events`` queue (or None)."""
+    import numba
+
+    numba.set_num_threads(1)  # one core per worker: the workers share the machine's cores
+    progress = None if events is None else partial(_put_event, events)
+    seed_dir = out / f"seed-{seed}"
+    label = _label(group, seed, config)
+    if kind == "group":
+        _study_group(seed_dir, group, seed, config, params, progress)
+        if progress:
+            progress("done", label, 1, 1)
+    elif kind == "stream":
+        _study_stream(seed_dir, group, config, params)
+        if progress:
+            progress("stream", label, 1, 1)
+    else:
+        _lead_curve(seed_dir, config, params)
+
+
+def _put_event(events: Any, event: str, label: str, done: int, total: int) -> None:
+    events.put((event, label, done, total))
+
+
+def _run_jobs(
+    out: Path, config: StudyConfig, params: BallParams, progress: Progress | None, jobs: int
+) -> set[tuple[_JobKind, int, str]]:
+    """Run the study's parts still to do in ``jobs`` spawned workers (module docstring) and
+    return them; none, doing nothing, when ``jobs`` is 1 or there is at most one part."""
+    todo = _jobs(out, config)
+    if jobs <= 1 or len(todo) <= 1:
+        return set()
+    # Spawned, not forked: a fork of a process that has started numba's or torch's threads
+    # can deadlock.
+    context = get_context("spawn")
+    with context.Manager() as manager:
+        events = manager.Queue() if progress else None
+        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=context) as pool:
+            pending = {
+                pool.submit(_run_job, kind, out, seed, group, config, params, events)
+                for kind, seed, group in todo
+            }
+            try:
+                while pending:
+                    finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                    _relay(events, progress)
+                    for future in finished:
+                        future.result()  # a worker's error stops the study here
+            except BaseException:
+                # What has not started is dropped; what has keeps its checkpoints for a rerun.
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
+            _relay(events, progress)
+    return set(todo)
+
+
+def _relay(events: Any, progress: Progress | None) -> None:
+    """Hand the workers' queued progress events to ``progress``."""
+    if events is None or progress is None:
+        return
+    while True:
+        try:
+            progress(*events.get_nowait())
+        except Empty:
+            return
+
+
 def run_study(
     out: Path,
     config: StudyConfig,
@@ -553,6 +676,7 @@ def run_study(
     params: BallParams | None = None,
     command: str = "spinback reproduce",
     progress: Progress | None = None,
+    jobs: int = 1,
 ) -> list[dict[str, Any]]:
     """Run (or resume) the study into ``out``; write results.json, report.md and figures.
 
@@ -562,6 +686,8 @@ def run_study(
         params: ball parameters of the simulated world (Table 1 by default).
         command: the command line to record in the report.
         progress: called as training and evaluation advance.
+        jobs: worker processes for the study's parts (1: all in this process; the numbers
+            are the same either way). :func:`default_jobs` is one per usable core.
 
     Returns:
         The results objects of spinback's set-up, one per seed × group × policy.
@@ -571,10 +697,12 @@ def run_study(
             use by another process (its lock names the pid).
     """
     out = Path(out)
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs must be a positive number of worker processes, got {jobs!r}")
     check_output_folder(out, "the study folder")
     with folder_lock(out):
         remove_stale_temporaries(out)
-        return _run_study(out, config, params=params, command=command, progress=progress)
+        return _run_study(out, config, params=params, command=command, progress=progress, jobs=jobs)
 
 
 def _run_study(
@@ -584,6 +712,7 @@ def _run_study(
     params: BallParams | None,
     command: str,
     progress: Progress | None,
+    jobs: int,
 ) -> list[dict[str, Any]]:
     from spinback.experiments import figures  # the plotting library is imported only here
 
@@ -592,15 +721,18 @@ def _run_study(
     out.mkdir(parents=True, exist_ok=True)
     check_study_settings(out, {"study": asdict(config), "params": params.to_dict()})
     t0 = time.perf_counter()
+    # The parts run in workers report there; what follows only loads them.
+    in_workers = _run_jobs(out, config, params, progress, jobs)
     parts: dict[int, dict[str, dict[str, _Part]]] = {}
     for seed in config.run_seeds:
         parts[seed] = {}
         for group in config.groups:
+            told = None if ("group", seed, group) in in_workers else progress
             parts[seed][group] = _study_group(
-                out / f"seed-{seed}", group, seed, config, params, progress
+                out / f"seed-{seed}", group, seed, config, params, told
             )
-            if progress:
-                progress("done", _label(group, seed, config), 1, 1)
+            if told:
+                told("done", _label(group, seed, config), 1, 1)
     setups = [s for s in SETUPS if s in parts[config.seed][config.groups[0]]]
     results = {
         setup: [
@@ -636,7 +768,7 @@ def _run_study(
     if config.stream_lead is not None:
         for group in config.groups:
             streaming += _study_stream(first_dir, group, config, params)[0]
-            if progress:
+            if progress and ("stream", config.seed, group) not in in_workers:
                 progress("stream", _label(group, config.seed, config), 1, 1)
     if config.lead_curve:
         lead_curve = _lead_curve(first_dir, config, params)
