@@ -89,7 +89,7 @@ def test_results_json_schema(study) -> None:
         for s in ("spinback", "paper")
         for g in ("100-0-0-0", "300-1-1-3")
         for b in ("fit", "traditional")
-    }
+    } | {("streaming", g, "drl", "stream-fit") for g in ("100-0-0-0", "300-1-1-3")}
     # One seed: each summary row is that seed's number, without an interval.
     by = {(r["group"], r["policy"]): r for r in rows}
     for r in data["seed_summary"]:
@@ -268,7 +268,6 @@ def two_seeds(tmp_path_factory):
         "0",
         "1",
         "--no-paper-setup",
-        "--no-streaming",
         "--train-config",
         str(cfg),
     ]
@@ -284,6 +283,8 @@ def test_two_seeds_give_their_mean_and_interval(two_seeds) -> None:
     rows = data["results"]
     assert sorted({r["seed"] for r in rows}) == [0, 1] and len(rows) == 2 * len(POLICIES)
     for s in data["seed_summary"]:
+        if s["setup"] != "spinback":
+            continue  # the streaming section's rows: test_the_streaming_section_runs_per_seed
         etas = [r["eta"] for r in rows if r["policy"] == s["policy"]]
         mean, half = mean_ci(etas)
         assert s["seeds"] == [0, 1] and s["eta_mean"] == pytest.approx(mean)
@@ -299,6 +300,30 @@ def test_two_seeds_give_their_mean_and_interval(two_seeds) -> None:
     (cell,) = [r["η"] for r in summary if r["policy"] == "fit"]
     assert cell == f"{100 * fit['eta_mean']:.1f} ± {100 * fit['eta_ci95']:.1f} %"
     assert "balls of the 2 seeds (0, 1) pooled" in report
+
+
+def test_the_streaming_section_runs_per_seed(two_seeds) -> None:
+    run_dir, _ = two_seeds
+    data = json.loads((run_dir / "results.json").read_text())
+    rows = data["streaming"]
+    assert {(r["seed"], r["policy"]) for r in rows} == {
+        (s, p) for s in (0, 1) for p in ("drl", "stream-fit", "oracle")
+    }
+    assert (run_dir / "seed-1" / "groups" / "100-0-0-0" / "stream" / "train").is_dir()
+    summary = {r["policy"]: r for r in data["seed_summary"] if r["setup"] == "streaming"}
+    etas = [r["eta"] for r in rows if r["policy"] == "stream-fit"]
+    mean, half = mean_ci(etas)
+    assert summary["stream-fit"]["seeds"] == [0, 1]
+    assert summary["stream-fit"]["eta_mean"] == pytest.approx(mean)
+    assert summary["stream-fit"]["eta_ci95"] == pytest.approx(half)
+    (test,) = [t for t in data["paired_tests"] if t["setup"] == "streaming"]
+    assert (test["a"], test["b"], test["seeds"]) == ("drl", "stream-fit", [0, 1])
+    assert test["balls"] == 2 * 40
+    report = (run_dir / "report.md").read_text()
+    assert "### Paired tests, streaming" in report
+    # The streaming table is the first seed's; the interval rows are under "Over the seeds".
+    cells = [r for r in _table(_tables(report), "Over the seeds") if r["set-up"] == "streaming"]
+    assert {r["policy"] for r in cells} == {"drl", "stream-fit", "oracle"}
 
 
 def test_resume_skips_the_finished_seed_folders(two_seeds) -> None:

@@ -124,9 +124,12 @@ def _limit(table: Mapping[str, float], group: str) -> str:
 
 
 def _streaming_lines(
-    streaming: Sequence[Mapping[str, Any]], lead_curve: Sequence[Mapping[str, Any]]
+    streaming: Sequence[Mapping[str, Any]],
+    lead_curve: Sequence[Mapping[str, Any]],
+    tests: Sequence[Mapping[str, Any]] = (),
 ) -> list[str]:
-    """The streaming section: each policy on the test balls seen until the decision."""
+    """The streaming section: each policy on the test balls seen until the decision (one
+    seed's), its paired tests, the lead curve."""
     if not streaming:
         return []
     lead = streaming[0]["lead_s"]
@@ -165,6 +168,9 @@ def _streaming_lines(
                 f"{_fmt(r['net_height_error_std_m'], 1e3)} | {spin_text} | "
                 f"{_limit(STREAM_LIMIT_MEDIAN_M, g)} |"
             )
+    paired = _paired_lines(tests, "streaming")
+    if paired:
+        lines += ["", "### Paired tests, streaming", *paired]
     if lead_curve:
         group = lead_curve[0]["group"]
         lines += [
@@ -374,6 +380,7 @@ def _paper_setup_lines(
     run: Mapping[str, Any],
 ) -> list[str]:
     """The two set-ups side by side: η and landing precision (mean over the seeds)."""
+    summary = [r for r in summary if r["setup"] in ("paper", "spinback")]
     if not any(r["setup"] == "paper" for r in summary):
         return []
     seeds = summary[0]["seeds"]
@@ -446,7 +453,8 @@ def markdown_report(
         run: how the run was made: ``command``, ``seed``, ``wall_time_s``, ``machine``,
             ``episodes``, ``test_episodes``, ``versions`` (and optional ``training_time_s``:
             group → seconds, ``streaming_time_s``).
-        streaming: the streaming section's results objects (none: no section).
+        streaming: the streaming section's results objects of the tables' seed (none: no
+            section); its mean ± interval over the seeds is in ``seed_summary``.
         lead_curve: ``stream-fit``'s results objects at each lead of the curve.
         paper_setup: the results objects of the paper's set-up (of the tables' seed).
         seed_summary: the mean ± 95 % interval rows over the seeds
@@ -471,9 +479,11 @@ def markdown_report(
     if len(seeds) > 1:
         lines += [
             "",
-            f"The study ran {len(seeds)} seeds ({', '.join(map(str, seeds))}); the tables up to "
-            f"the streaming section are seed {results[0]['seed'] if results else '?'}'s, "
-            "the mean ± 95 % interval over all seeds follows them.",
+            f"The study ran {len(seeds)} seeds ({', '.join(map(str, seeds))}); the per-group "
+            f"tables (the streaming section's included) are seed "
+            f"{results[0]['seed'] if results else '?'}'s, the mean ± 95 % interval over all "
+            "seeds, the streaming section's included, is under 'Over the seeds'; the paired "
+            "tests pool every seed's balls.",
         ]
     lines += [
         "",
@@ -542,7 +552,7 @@ def markdown_report(
         lines.append(f"| {g} | " + " | ".join(cells) + f" | {_limit(WINDOW_LIMIT_MEDIAN_M, g)} |")
     lines += _seed_lines(seed_summary, run)
     lines += _paper_setup_lines(seed_summary, paired_tests, run)
-    lines += _streaming_lines(streaming, lead_curve)
+    lines += _streaming_lines(streaming, lead_curve, paired_tests)
     lines += ["", "## Figures", ""]
     lines += [f"![{Path(f).stem}]({f})" for f in figures]
     lines += ["", "## How this run was made", ""]

@@ -9,7 +9,8 @@ policy is trained in it (:func:`paper_setup_train_config`).
 
 The run folder holds one folder per seed (``seed-<k>/``), each with, per group, the training
 runs and their evaluations (``groups/<group>/``, the paper's set-up under
-``groups/<group>/paper/``); the streaming section and the lead curve are the first seed's. At
+``groups/<group>/paper/``) and the streaming section (``groups/<group>/stream/``, its
+results in ``stream.json``); the lead curve is the first seed's. At
 the top: ``results.json`` (the results objects of docs/results.md, the mean ± 95 % interval
 over the seeds, the paired tests, how the run was made), ``report.md`` and ``figures/*.png``.
 
@@ -83,6 +84,8 @@ SETUPS = ("spinback", "paper")
 PAPER_SETUP_PLANNER = "parabolic"
 #: The pairs of policies the paired tests compare, per set-up and group.
 COMPARISONS = (("drl", "fit"), ("drl", "traditional"))
+#: The pair the paired tests compare in the streaming section, per group.
+STREAM_COMPARISON = ("drl", "stream-fit")
 
 #: progress(event, label, done, total): event is "train" (episodes done of total), "evaluate"
 #: (policies done of total), "done" (the label's part is finished), "skip" (it was done
@@ -418,10 +421,10 @@ def _with_sb3(
 
 
 def _study_stream(
-    seed_dir: Path, group: str, config: StudyConfig, params: BallParams
+    seed_dir: Path, group: str, seed: int, config: StudyConfig, params: BallParams
 ) -> tuple[list[dict[str, Any]], dict[str, EpisodeErrors]]:
-    """The streaming section of one group (or its stored results): every policy of
-    :data:`STREAM_POLICIES` on the first seed's test balls, seen until ``config.stream_lead``."""
+    """The streaming section of one group and seed (or its stored results): every policy of
+    :data:`STREAM_POLICIES` on the seed's test balls, seen until ``config.stream_lead``."""
     group_dir = seed_dir / "groups" / group
     done = group_dir / "stream.json"
     if done.exists():
@@ -434,14 +437,14 @@ def _study_stream(
 
     # The streaming learner: the physics encoder on the same window as stream-fit.
     run_dir = group_dir / "stream" / "train"
-    train(config.train_config(group, config.seed, lead=config.stream_lead), run_dir, params=params)
+    train(config.train_config(group, seed, lead=config.stream_lead), run_dir, params=params)
     results, errors = [], {}
     for name in STREAM_POLICIES:
         evaluation = evaluate_policy(
             make_policy(name, group, params, checkpoint=run_dir if name == "drl" else None),
             group,
             episodes=config.test_episodes,
-            seed=config.seed,
+            seed=seed,
             params=params,
             lead=config.stream_lead,
         )
@@ -534,6 +537,22 @@ def _paired_tests(
     return out
 
 
+def _stream_paired_tests(
+    errors: Mapping[int, Mapping[str, Mapping[str, EpisodeErrors]]], config: StudyConfig
+) -> list[dict[str, Any]]:
+    """:data:`STREAM_COMPARISON` per group of the streaming section, the seeds' balls pooled
+    (set-up ``"streaming"``; none without the section)."""
+    if not errors:
+        return []
+    a, b = STREAM_COMPARISON
+    out = []
+    for group in config.groups:
+        by_seed = [errors[s][group] for s in config.run_seeds]
+        test = compare([e[a] for e in by_seed], [e[b] for e in by_seed], names=(a, b))
+        out.append({"setup": "streaming", "group": group, "seeds": list(config.run_seeds), **test})
+    return out
+
+
 def _setups(
     parts: Mapping[int, Mapping[str, Mapping[str, _Part]]], config: StudyConfig
 ) -> dict[str, Any]:
@@ -571,8 +590,8 @@ def default_jobs() -> int:
 
 
 def _jobs(out: Path, config: StudyConfig) -> list[tuple[_JobKind, int, str]]:
-    """The parts of the study still to run: per seed and group its set-ups, per group of the
-    first seed its streaming section, and the lead curve."""
+    """The parts of the study still to run: per seed and group its set-ups and its streaming
+    section, and the lead curve."""
     todo: list[tuple[_JobKind, int, str]] = []
     for seed in config.run_seeds:
         for group in config.groups:
@@ -585,9 +604,10 @@ def _jobs(out: Path, config: StudyConfig) -> list[tuple[_JobKind, int, str]]:
     first_dir = out / f"seed-{config.seed}"
     if config.stream_lead is not None:
         todo += [
-            ("stream", config.seed, g)
+            ("stream", seed, g)
+            for seed in config.run_seeds
             for g in config.groups
-            if not (first_dir / "groups" / g / "stream.json").exists()
+            if not (out / f"seed-{seed}" / "groups" / g / "stream.json").exists()
         ]
     if config.lead_curve and not (first_dir / "lead_curve.json").exists():
         todo.append(("lead-curve", config.seed, config.lead_curve_group))
@@ -615,7 +635,7 @@ def _run_job(
         if progress:
             progress("done", label, 1, 1)
     elif kind == "stream":
-        _study_stream(seed_dir, group, config, params)
+        _study_stream(seed_dir, group, seed, config, params)
         if progress:
             progress("stream", label, 1, 1)
     else:
@@ -763,13 +783,19 @@ def _run_study(
         figures.figure_training(curves, figures_dir / "training_reward.png")
         drawn.append("figures/training_reward.png")
     streaming: list[dict[str, Any]] = []
+    stream_errors: dict[int, dict[str, dict[str, EpisodeErrors]]] = {}
     lead_curve: list[dict[str, Any]] = []
     t_stream = time.perf_counter()
     if config.stream_lead is not None:
-        for group in config.groups:
-            streaming += _study_stream(first_dir, group, config, params)[0]
-            if progress and ("stream", config.seed, group) not in in_workers:
-                progress("stream", _label(group, config.seed, config), 1, 1)
+        for seed in config.run_seeds:
+            stream_errors[seed] = {}
+            for group in config.groups:
+                rows, stream_errors[seed][group] = _study_stream(
+                    out / f"seed-{seed}", group, seed, config, params
+                )
+                streaming += rows
+                if progress and ("stream", seed, group) not in in_workers:
+                    progress("stream", _label(group, seed, config), 1, 1)
     if config.lead_curve:
         lead_curve = _lead_curve(first_dir, config, params)
         figures.figure_lead_curve(
@@ -787,7 +813,8 @@ def _run_study(
     )
     drawn += ["figures/landing_and_net_errors.png", "figures/spin_errors.png"]
     summary = [row for setup in setups for row in seed_summary(results[setup], setup)]
-    paired = _paired_tests(parts, config)
+    summary += seed_summary(streaming, "streaming")
+    paired = _paired_tests(parts, config) + _stream_paired_tests(stream_errors, config)
     run = {
         "command": command,
         "seed": config.seed,
@@ -819,7 +846,7 @@ def _run_study(
         [r for r in results["spinback"] if r["seed"] == config.seed],
         figures=drawn,
         run=run,
-        streaming=streaming,
+        streaming=[r for r in streaming if r["seed"] == config.seed],
         lead_curve=lead_curve,
         paper_setup=[r for r in results.get("paper", []) if r["seed"] == config.seed],
         seed_summary=summary,
