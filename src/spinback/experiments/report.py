@@ -569,7 +569,10 @@ def markdown_report(
     for g, t in (run.get("paper_setup_training_time_s") or {}).items():
         lines.append(f"- training time {g}, the paper's set-up: {t:.0f} s")
     if isinstance(run.get("streaming_time_s"), int | float) and streaming:
-        lines.append(f"- streaming section and lead curve: {run['streaming_time_s']:.0f} s")
+        lines.append(
+            f"- streaming sections (training and evaluation, summed over the groups and seeds): "
+            f"{run['streaming_time_s']:.0f} s"
+        )
     lines.append(f"- machine: {run.get('machine', '?')}")
     for name, version in (run.get("versions") or {}).items():
         lines.append(f"- {name} {version}")

@@ -422,16 +422,19 @@ def _with_sb3(
 
 def _study_stream(
     seed_dir: Path, group: str, seed: int, config: StudyConfig, params: BallParams
-) -> tuple[list[dict[str, Any]], dict[str, EpisodeErrors]]:
+) -> tuple[list[dict[str, Any]], dict[str, EpisodeErrors], float]:
     """The streaming section of one group and seed (or its stored results): every policy of
-    :data:`STREAM_POLICIES` on the seed's test balls, seen until ``config.stream_lead``."""
+    :data:`STREAM_POLICIES` on the seed's test balls, seen until ``config.stream_lead``; and
+    the seconds it took (training and evaluation; 0 for a section stored without them)."""
     group_dir = seed_dir / "groups" / group
     done = group_dir / "stream.json"
     if done.exists():
         errors = {
             p: EpisodeErrors.load(group_dir / f"errors_stream_{p}.npz") for p in STREAM_POLICIES
         }
-        return json.loads(done.read_text())["results"], errors
+        stored = json.loads(done.read_text())
+        return stored["results"], errors, float(stored.get("time_s", 0.0))
+    t0 = time.perf_counter()
     group_dir.mkdir(parents=True, exist_ok=True)
     from spinback.learning.train import train  # torch is imported only here
 
@@ -451,8 +454,9 @@ def _study_stream(
         results.append(evaluation.results)
         errors[name] = evaluation.errors
         evaluation.errors.save(group_dir / f"errors_stream_{name}.npz")
-    atomic_write_text(done, json.dumps({"results": results}, indent=2) + "\n")
-    return results, errors
+    took = time.perf_counter() - t0
+    atomic_write_text(done, json.dumps({"results": results, "time_s": took}, indent=2) + "\n")
+    return results, errors, took
 
 
 def _lead_curve(seed_dir: Path, config: StudyConfig, params: BallParams) -> list[dict[str, Any]]:
@@ -785,15 +789,16 @@ def _run_study(
     streaming: list[dict[str, Any]] = []
     stream_errors: dict[int, dict[str, dict[str, EpisodeErrors]]] = {}
     lead_curve: list[dict[str, Any]] = []
-    t_stream = time.perf_counter()
+    stream_time = 0.0  # the sections' own times, wherever they ran
     if config.stream_lead is not None:
         for seed in config.run_seeds:
             stream_errors[seed] = {}
             for group in config.groups:
-                rows, stream_errors[seed][group] = _study_stream(
+                rows, stream_errors[seed][group], took = _study_stream(
                     out / f"seed-{seed}", group, seed, config, params
                 )
                 streaming += rows
+                stream_time += took
                 if progress and ("stream", seed, group) not in in_workers:
                     progress("stream", _label(group, seed, config), 1, 1)
     if config.lead_curve:
@@ -805,7 +810,6 @@ def _run_study(
             limit_m=STREAM_LIMIT_MEDIAN_M.get(config.lead_curve_group),
         )
         drawn.append("figures/lead_curve.png")
-    stream_time = time.perf_counter() - t_stream
     first_errors = {g: parts[config.seed][g]["spinback"].errors for g in config.groups}
     figures.figure_errors(first_errors, figures_dir / "landing_and_net_errors.png", POLICIES)
     figures.figure_spin_errors(
