@@ -1,0 +1,51 @@
+"""Which parts of a study go to the workers: those without their results on disk."""
+
+from __future__ import annotations
+
+import pytest
+
+from spinback.experiments.reproduce import StudyConfig, _jobs, default_jobs, run_study
+
+
+def _done(path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("{}")
+
+
+def test_the_parts_still_to_run_are_those_without_results(tmp_path) -> None:
+    config = StudyConfig(groups=("100-0-0-0", "300-1-1-3"), seeds=(0, 1))
+    everything = _jobs(tmp_path, config)
+    assert everything == [
+        ("group", 0, "100-0-0-0"),
+        ("group", 0, "300-1-1-3"),
+        ("group", 1, "100-0-0-0"),
+        ("group", 1, "300-1-1-3"),
+        ("stream", 0, "100-0-0-0"),
+        ("stream", 0, "300-1-1-3"),
+        ("stream", 1, "100-0-0-0"),
+        ("stream", 1, "300-1-1-3"),
+        ("lead-curve", 0, config.lead_curve_group),
+    ]
+    group = tmp_path / "seed-1" / "groups" / "100-0-0-0"
+    _done(group / "evaluation.json")
+    # Spinback's set-up alone is not the whole part: the paper's set-up is still to do.
+    assert ("group", 1, "100-0-0-0") in _jobs(tmp_path, config)
+    _done(group / "paper" / "evaluation.json")
+    _done(group / "stream.json")
+    _done(tmp_path / "seed-0" / "lead_curve.json")
+    assert _jobs(tmp_path, config) == [
+        j
+        for j in everything
+        if j not in {("group", 1, "100-0-0-0"), ("stream", 1, "100-0-0-0")} and j[0] != "lead-curve"
+    ]
+    # Without the paper's set-up, spinback's evaluation finishes the part.
+    alone = StudyConfig(groups=("100-0-0-0",), seeds=(1,), paper_setup=False, stream_lead=None)
+    assert _jobs(tmp_path, alone) == [("lead-curve", 1, alone.lead_curve_group)]
+
+
+@pytest.mark.parametrize("jobs", [0, -1, 1.5, True])
+def test_a_bad_number_of_jobs_is_refused(tmp_path, jobs) -> None:
+    with pytest.raises(ValueError, match="jobs must be a positive"):
+        run_study(tmp_path / "run", StudyConfig(groups=("100-0-0-0",)), jobs=jobs)
+    assert not (tmp_path / "run").exists()
+    assert 1 <= default_jobs() <= 8
