@@ -34,6 +34,7 @@ import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from contextlib import ExitStack
 from dataclasses import asdict, dataclass, field
 from functools import partial
 from multiprocessing import get_context
@@ -661,8 +662,8 @@ def _run_jobs(
     # Spawned, not forked: a fork of a process that has started numba's or torch's threads
     # can deadlock.
     context = get_context("spawn")
-    with context.Manager() as manager:
-        events = manager.Queue() if progress else None
+    with ExitStack() as stack:
+        events = stack.enter_context(context.Manager()).Queue() if progress else None
         with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=context) as pool:
             pending = {
                 pool.submit(_run_job, kind, out, seed, group, config, params, events)
@@ -711,7 +712,9 @@ def run_study(
         command: the command line to record in the report.
         progress: called as training and evaluation advance.
         jobs: worker processes for the study's parts (1: all in this process; the numbers
-            are the same either way). :func:`default_jobs` is one per usable core.
+            are the same either way). :func:`default_jobs` is one per usable core. The
+            workers are spawned: a script that asks for more than one runs the study under
+            ``if __name__ == "__main__":``.
 
     Returns:
         The results objects of spinback's set-up, one per seed × group × policy.
