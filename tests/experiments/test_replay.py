@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -46,6 +47,8 @@ def test_a_simulated_recording_is_predicted_to_the_model_error() -> None:
     rec = replay_one(tr, PARAMS, lead=0.15, window=None)
     assert rec.reason is None and rec.error_m is not None
     assert rec.error_m < 1e-3
+    assert rec.error_xyz_m is not None
+    assert math.hypot(*rec.error_xyz_m) == pytest.approx(rec.error_m, rel=1e-12)
     assert rec.lead_s == pytest.approx(0.15, abs=0.006)
 
 

@@ -100,6 +100,8 @@ class ReplayRecord:
         reason: why there is no decision, or None.
         frames: frames in the fit at the decision (0 without one).
         dropped: detections dropped, by reason.
+        error_xyz_m: m, predicted minus recorded position at the evaluation frame (world
+            frame, x / y / z), or None without a decision.
     """
 
     name: str
@@ -112,6 +114,7 @@ class ReplayRecord:
     reason: str | None
     frames: int
     dropped: dict[str, int]
+    error_xyz_m: tuple[float, float, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (the keys of the ``--json`` schema first)."""
@@ -271,6 +274,7 @@ def replay_one(
             name, dataset, trajectory.label, t_eval, None, None, None, reason, 0, ctl.dropped
         )
     predicted = ctl.predict(t_eval)
+    error = predicted - p_eval
     return ReplayRecord(
         name=name,
         dataset=dataset,
@@ -278,10 +282,11 @@ def replay_one(
         eval_t_s=t_eval,
         decided_t_s=decided_t,
         lead_s=t_eval - decided_t,
-        error_m=float(np.linalg.norm(predicted - p_eval)),
+        error_m=float(np.linalg.norm(error)),
         reason=None,
         frames=ctl.frames_used if decision is None else decision.frames,
         dropped=ctl.dropped,
+        error_xyz_m=(float(error[0]), float(error[1]), float(error[2])),
     )
 
 
