@@ -52,6 +52,7 @@ __all__ = [
     "TaskConfig",
     "play",
     "sample_tasks",
+    "strike",
     "tasks_from_serves",
 ]
 
@@ -359,14 +360,57 @@ def _scatter_flight(sub: FlightResult, rows: NDArray[np.intp], n: int) -> Flight
     return FlightResult(dt=sub.dt, **out)
 
 
+def strike(
+    hit: HitState,
+    velocity: FloatArray,
+    normal: FloatArray,
+    candidates: NDArray[np.bool_],
+    params: BallParams,
+    *,
+    dt: float,
+    t_max: float,
+) -> tuple[NDArray[np.bool_], FloatArray, FloatArray, FlightResult]:
+    """The racket strokes ``candidates`` of N balls at the hitting plane, and their returns.
+
+    A candidate is struck when its ball approaches the face, n·(v₀ − V_R) < 0; a struck ball
+    rebounds (:func:`spinback.physics.racket_rebound`) and flies from the hit point with
+    ``stop_on_table=True`` (RK4 at ``dt``, at most ``t_max``).
+
+    Args:
+        hit: N hitting-plane states (m, m/s, rad/s).
+        velocity: (N, 3) m/s, racket velocities.
+        normal: (N, 3) unit face normals.
+        candidates: (N,) the strokes to try (the others are not struck).
+        params: ball and racket model.
+        dt: s, RK4 step of the returns.
+        t_max: s, longest return.
+
+    Returns:
+        ((N,) struck, (N, 3) m/s outgoing velocities, (N, 3) rad/s outgoing spins, the N
+        returns' flights); zeros (status ``NOT_FLOWN``) where not struck.
+    """
+    n = len(hit.p)
+    struck = np.asarray(candidates, dtype=bool).copy()
+    rows = np.flatnonzero(struck)
+    struck[rows] = approaches_racket(hit.v[rows], velocity[rows], normal[rows])
+    rows = np.flatnonzero(struck)
+    v1 = np.zeros((n, 3))
+    w1 = np.zeros((n, 3))
+    v1[rows], w1[rows] = racket_rebound(
+        hit.v[rows], hit.w[rows], velocity[rows], normal[rows], params
+    )
+    sub = fly(hit.p[rows], v1[rows], w1[rows], params, dt=dt, t_max=t_max, stop_on_table=True)
+    return struck, v1, w1, _scatter_flight(sub, rows, n)
+
+
 def play(tasks: TaskBatch, command: RacketCommand, params: BallParams) -> EpisodeResult:
     """Strike every ball of ``tasks`` with ``command`` and score the returns (one batched call).
 
     The racket meets the true ball state at the hitting plane. A stroke is a real impact
     (``hit_ok``) when the command is feasible and the ball approaches the face,
     n·(v₀ − V_R) < 0; otherwise the episode is a ``NO_HIT`` failure and nothing is flown.
-    The others rebound (:func:`spinback.physics.racket_rebound`) and fly from the hit point
-    with ``stop_on_table=True`` (RK4 at ``config.return_dt``), then are classified and scored.
+    The others rebound and fly (:func:`strike`, RK4 at ``config.return_dt``), then are
+    classified and scored.
 
     Args:
         tasks: N episodes.
@@ -400,25 +444,9 @@ def play(tasks: TaskBatch, command: RacketCommand, params: BallParams) -> Episod
             f"feasible command {i} has a non-finite velocity or a non-unit normal: "
             f"velocity={velocity[i].tolist()}, normal={normal[i].tolist()}"
         )
-    hit_ok = feasible.copy()
-    rows = np.flatnonzero(hit_ok)
-    hit_ok[rows] = approaches_racket(hit.v[rows], velocity[rows], normal[rows])
-    rows = np.flatnonzero(hit_ok)
-    v1 = np.zeros((n, 3))
-    w1 = np.zeros((n, 3))
-    v1[rows], w1[rows] = racket_rebound(
-        hit.v[rows], hit.w[rows], velocity[rows], normal[rows], params
+    hit_ok, v1, w1, flight = strike(
+        hit, velocity, normal, feasible, params, dt=cfg.return_dt, t_max=cfg.return_t_max
     )
-    sub = fly(
-        hit.p[rows],
-        v1[rows],
-        w1[rows],
-        params,
-        dt=cfg.return_dt,
-        t_max=cfg.return_t_max,
-        stop_on_table=True,
-    )
-    flight = _scatter_flight(sub, rows, n)
     outcome = classify_return(flight, hit_ok)
     dP, dH = return_errors(outcome, tasks.target, tasks.net_height)
     return EpisodeResult(

@@ -41,14 +41,8 @@ from scipy.optimize import least_squares
 
 from spinback._util.checks import check_integer, check_numbers
 from spinback.control.types import HitState, StrokeRequest
-from spinback.env.episode import TaskConfig
-from spinback.physics import (
-    BallParams,
-    FlightStatus,
-    approaches_racket,
-    fly,
-    racket_rebound,
-)
+from spinback.env.episode import TaskConfig, strike
+from spinback.physics import BallParams, FlightStatus
 from spinback.physics.params import PHYSICAL_RANGES
 from spinback.reality.strokes import StrokeLog
 
@@ -219,17 +213,12 @@ def predict_returns(
         where the return never comes down (or never reaches the net plane, or the racket
         misses the ball).
     """
-    n = len(hit.p)
-    land = np.full((n, 2), np.nan)
-    net = np.full(n, np.nan)
-    rows = np.flatnonzero(approaches_racket(hit.v, velocity, normal))
-    if rows.size == 0:
-        return land, net
-    v1, w1 = racket_rebound(hit.v[rows], hit.w[rows], velocity[rows], normal[rows], params)
-    flight = fly(hit.p[rows], v1, w1, params, dt=dt, t_max=t_max, stop_on_table=True)
-    landed = flight.status == FlightStatus.LANDED
-    land[rows[landed]] = flight.p[landed, :2]
-    net[rows[flight.net_crossed]] = flight.net_p[flight.net_crossed, 2]
+    struck, _, _, flight = strike(
+        hit, velocity, normal, np.ones(len(hit.p), dtype=bool), params, dt=dt, t_max=t_max
+    )
+    landed = struck & (flight.status == FlightStatus.LANDED)
+    land = np.where(landed[:, None], flight.p[:, :2], np.nan)
+    net = np.where(struck & flight.net_crossed, flight.net_p[:, 2], np.nan)
     return land, net
 
 
