@@ -95,12 +95,8 @@ class RacketFitConfig:
     robust_scale: float = 2.0
 
     def __post_init__(self) -> None:
-        check_numbers(self, ("landing_sigma", "net_sigma", "robust_scale"))
-        for name in ("landing_sigma", "net_sigma", "robust_scale"):
-            if not getattr(self, name) > 0:
-                raise ValueError(
-                    f"RacketFitConfig.{name} must be positive, got {getattr(self, name)!r}"
-                )
+        positive = ("landing_sigma", "net_sigma", "robust_scale")
+        check_numbers(self, positive, positive=positive)
         sigma = tuple(float(s) for s in self.prior_sigma)
         if len(sigma) != len(RACKET_FIELDS) or not all(math.isfinite(s) and s > 0 for s in sigma):
             raise ValueError(
