@@ -678,7 +678,7 @@ def _run_realworld(
     chosen = best_fine_tuned_round(rounds)
 
     def round_policy(r: Mapping[str, Any]) -> DrlPolicy:
-        return DrlPolicy.load(Path(r["run_dir"]), params=BallParams.from_dict(r["params"]))
+        return DrlPolicy.load(Path(r["run_dir"]), params=online.rounds[r["round"]].params)
 
     drl_final = round_policy(chosen)
 
@@ -690,9 +690,7 @@ def _run_realworld(
         # The paper's comparison is like for like: the final actor and traditional through
         # the same racket-motion module with the same physics (the racket calibration is the
         # aerodynamic plan's: what it absorbs, the parabolic plan errs differently).
-        "drl-parabolic": dataclasses.replace(
-            DrlPolicy.load(Path(chosen["run_dir"]), params=params), planner="parabolic"
-        ),
+        "drl-parabolic": dataclasses.replace(drl_final, params=params, planner="parabolic"),
         "fit": FitPolicy(params, fit),
         "oracle": OraclePolicy(world.config.ball),
     }
