@@ -76,14 +76,19 @@ def summarize_seeds(folders: Sequence[str | Path]) -> dict[str, Any]:
         }
         for p in order
     }
+    paired = {p for a, b, _ in PAIRS if a in policies and b in policies for p in (a, b)}
+    errors = {
+        (folder, p): EpisodeErrors.load(folder / f"errors_{p}.npz")
+        for folder, _ in runs
+        for p in sorted(paired)
+    }
     comparisons: dict[str, Any] = {}
     for a, b, what in PAIRS:
         if a not in policies or b not in policies:
             continue
         xs, ys = [], []
         for folder, _ in runs:
-            ea = EpisodeErrors.load(folder / f"errors_{a}.npz")
-            eb = EpisodeErrors.load(folder / f"errors_{b}.npz")
+            ea, eb = errors[folder, a], errors[folder, b]
             xs.append(ea.success if what == "eta" else within(ea))
             ys.append(eb.success if what == "eta" else within(eb))
         key = f"{a} vs {b}" if what == "eta" else f"within 0.2 m: {a} vs {b}"
