@@ -629,9 +629,6 @@ def _run_job(
     events: Any,
 ) -> None:
     """Run one part in a worker, its progress events put on the ``events`` queue (or None)."""
-    import numba
-
-    numba.set_num_threads(1)  # one core per worker: the workers share the machine's cores
     progress = None if events is None else partial(_put_event, events)
     seed_dir = out / f"seed-{seed}"
     label = _label(group, seed, config)
@@ -645,6 +642,13 @@ def _run_job(
             progress("stream", label, 1, 1)
     else:
         _lead_curve(seed_dir, config, params)
+
+
+def _init_worker() -> None:
+    """One core per worker for the compiled flights: the workers share the machine's cores."""
+    import numba
+
+    numba.set_num_threads(1)
 
 
 def _put_event(events: Any, event: str, label: str, done: int, total: int) -> None:
@@ -664,7 +668,9 @@ def _run_jobs(
     context = get_context("spawn")
     with ExitStack() as stack:
         events = stack.enter_context(context.Manager()).Queue() if progress else None
-        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=context) as pool:
+        with ProcessPoolExecutor(
+            max_workers=min(jobs, len(todo)), mp_context=context, initializer=_init_worker
+        ) as pool:
             pending = {
                 pool.submit(_run_job, kind, out, seed, group, config, params, events)
                 for kind, seed, group in todo
