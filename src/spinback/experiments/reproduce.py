@@ -94,6 +94,10 @@ STREAM_COMPARISON = ("drl", "stream-fit")
 #: "paper set-up" for that part).
 Progress = Callable[[str, str, int, int], None]
 
+#: The files whose presence marks a part as done: a set-up's evaluation (in its part folder),
+#: a group's streaming section (in the group folder), the lead curve (in the seed folder).
+_EVALUATION, _STREAM, _LEAD_CURVE = "evaluation.json", "stream.json", "lead_curve.json"
+
 
 def paper_setup_train_config(base: TrainConfig) -> TrainConfig:
     """The training configuration of the paper's set-up, made from the paper variant's.
@@ -309,7 +313,7 @@ def _study_part(
     """
     from spinback.learning.train import train  # torch is imported only here
 
-    done = part_dir / "evaluation.json"
+    done = part_dir / _EVALUATION
     if done.exists():
         stored = json.loads(done.read_text())
         if progress:
@@ -428,7 +432,7 @@ def _study_stream(
     :data:`STREAM_POLICIES` on the seed's test balls, seen until ``config.stream_lead``; and
     the seconds it took (training and evaluation; 0 for a section stored without them)."""
     group_dir = seed_dir / "groups" / group
-    done = group_dir / "stream.json"
+    done = group_dir / _STREAM
     if done.exists():
         errors = {
             p: EpisodeErrors.load(group_dir / f"errors_stream_{p}.npz") for p in STREAM_POLICIES
@@ -463,7 +467,7 @@ def _study_stream(
 def _lead_curve(seed_dir: Path, config: StudyConfig, params: BallParams) -> list[dict[str, Any]]:
     """``stream-fit`` on ``config.lead_curve_group`` at every lead of ``config.lead_curve``
     (or the stored curve), on the first seed's test balls."""
-    done = seed_dir / "lead_curve.json"
+    done = seed_dir / _LEAD_CURVE
     if done.exists():
         return json.loads(done.read_text())["results"]
     policy = make_policy("stream-fit", config.lead_curve_group, params)
@@ -601,8 +605,8 @@ def _jobs(out: Path, config: StudyConfig) -> list[tuple[_JobKind, int, str]]:
     for seed in config.run_seeds:
         for group in config.groups:
             group_dir = out / f"seed-{seed}" / "groups" / group
-            done = (group_dir / "evaluation.json").exists() and (
-                not config.paper_setup or (group_dir / "paper" / "evaluation.json").exists()
+            done = (group_dir / _EVALUATION).exists() and (
+                not config.paper_setup or (group_dir / "paper" / _EVALUATION).exists()
             )
             if config.with_sb3 or not done:
                 todo.append(("group", seed, group))
@@ -612,9 +616,9 @@ def _jobs(out: Path, config: StudyConfig) -> list[tuple[_JobKind, int, str]]:
             ("stream", seed, g)
             for seed in config.run_seeds
             for g in config.groups
-            if not (out / f"seed-{seed}" / "groups" / g / "stream.json").exists()
+            if not (out / f"seed-{seed}" / "groups" / g / _STREAM).exists()
         ]
-    if config.lead_curve and not (first_dir / "lead_curve.json").exists():
+    if config.lead_curve and not (first_dir / _LEAD_CURVE).exists():
         todo.append(("lead-curve", config.seed, config.lead_curve_group))
     return todo
 
