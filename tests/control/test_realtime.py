@@ -117,3 +117,22 @@ def test_hit_covariance_matches_the_batched_propagation() -> None:
     hit = HitState(t=decision.hit.t - ctl._t0, p=decision.hit.p, v=decision.hit.v, w=decision.hit.w)
     expected = _hit_covariance(fit, hit, np.array([True]), PARAMS, Table(), 0.008, 1.57)[0]
     np.testing.assert_allclose(decision.hit_covariance, expected, rtol=1e-6, atol=1e-12)
+
+
+def test_small_solves_equal_numpy() -> None:
+    """The fit's in-place solves: one factorisation reused for the nine columns of an inverse
+    gives LAPACK's answer, as one elimination per system does."""
+    rng = np.random.default_rng(5)
+    lu, piv, x = np.zeros((9, 9)), np.zeros(9), np.zeros(9)
+    unit, s, col, inv = np.zeros((9, 9)), np.zeros(9), np.zeros(9), np.zeros((9, 9))
+    for n in (3, 9):
+        for _ in range(50):
+            a = rng.normal(size=(n, n)) * rng.lognormal(size=(n, 1))
+            b = rng.normal(size=n)
+            rt._lu_solve(a, b, n, x[:n], lu[:n, :n], piv[:n])
+            np.testing.assert_allclose(x[:n], np.linalg.solve(a, b), rtol=1e-8, atol=1e-10)
+    for _ in range(50):
+        j = rng.normal(size=(40, 9)) * rng.lognormal(size=9)  # columns of very different scale
+        a = j.T @ j
+        rt._inverse9(a, inv, unit, lu, s, col, x, piv)
+        np.testing.assert_allclose(inv @ a, np.eye(9), atol=1e-8)

@@ -144,6 +144,7 @@ _FRAME_TRIALS = 3  # trial flights per iteration of a frame (the damping climbs 
 _NO_LIMIT = 1 << 30
 # A fit whose reduced χ² is at most this explains its frames (estimate._ACCEPT_CHI2).
 _ACCEPT_CHI2 = 4.0
+_PIVOTS = 630  # scratch slots of an LU factorisation's row swaps (at most 9)
 _BLOCK_FROM = 7  # flights from which the kernel's block beats its scalar loop (measured)
 
 # Issues of a command (CommandIssue values, repeated: numba folds them as constants).
@@ -220,38 +221,61 @@ class RealtimeBuffers(NamedTuple):
 
 
 @_jit
-def _lu_solve(a, b, n, x, lu):
-    """x = a⁻¹ b for one n×n system by Gaussian elimination with partial pivoting.
-
-    ``a`` is left as it is (``lu`` (n, n) holds the factors); a zero pivot gives non-finite x,
-    as LAPACK's solve would fail there.
-    """
+def _lu_factor(a, n, lu, piv):
+    """LU factors of the n×n ``a`` with partial pivoting → ``lu`` (L below the diagonal, unit
+    diagonal implied) and the row swaps ``piv`` (float, a row index each); ``a`` is kept."""
     for i in range(n):
-        x[i] = b[i]
         for j in range(n):
             lu[i, j] = a[i, j]
     for k in range(n):
-        piv = k
+        p = k
         big = abs(lu[k, k])
         for i in range(k + 1, n):
             if abs(lu[i, k]) > big:
                 big = abs(lu[i, k])
-                piv = i
-        if piv != k:
+                p = i
+        piv[k] = p
+        if p != k:
             for j in range(n):
-                lu[k, j], lu[piv, j] = lu[piv, j], lu[k, j]
-            x[k], x[piv] = x[piv], x[k]
+                lu[k, j], lu[p, j] = lu[p, j], lu[k, j]
         for i in range(k + 1, n):
             f = lu[i, k] / lu[k, k]
             lu[i, k] = f
             for j in range(k + 1, n):
                 lu[i, j] -= f * lu[k, j]
-            x[i] -= f * x[k]
+
+
+@_jit
+def _lu_apply(lu, piv, b, n, x):
+    """x = a⁻¹ b from :func:`_lu_factor`'s factors of a: every row swap, then the forward
+    and back substitutions. Each entry of x gets the operations, in the order, that one
+    elimination of [a | b] would give it (its multipliers travel with its row), so the
+    numbers are that elimination's."""
+    for i in range(n):
+        x[i] = b[i]
+    for k in range(n):
+        p = int(piv[k])
+        if p != k:
+            x[k], x[p] = x[p], x[k]
+    for k in range(n):
+        for i in range(k + 1, n):
+            x[i] -= lu[i, k] * x[k]
     for k in range(n - 1, -1, -1):
         s = x[k]
         for j in range(k + 1, n):
             s -= lu[k, j] * x[j]
         x[k] = s / lu[k, k]
+
+
+@_jit
+def _lu_solve(a, b, n, x, lu, piv):
+    """x = a⁻¹ b for one n×n system by Gaussian elimination with partial pivoting.
+
+    ``a`` is left as it is (``lu`` (n, n) holds the factors, ``piv`` (n,) the swaps); a zero
+    pivot gives non-finite x, as LAPACK's solve would fail there.
+    """
+    _lu_factor(a, n, lu, piv)
+    _lu_apply(lu, piv, b, n, x)
 
 
 @_jit
@@ -263,23 +287,25 @@ def _jacobi(a, n, s):
 
 
 @_jit
-def _inverse9(a, out, unit, lu, s, col, x):
-    """out = a⁻¹ for a symmetric 9×9 a, Jacobi-scaled, 1e-14 jitter (``estimate._inverse``)."""
+def _inverse9(a, out, unit, lu, s, col, x, piv):
+    """out = a⁻¹ for a symmetric 9×9 a, Jacobi-scaled, 1e-14 jitter (``estimate._inverse``):
+    one factorisation, nine solves."""
     _jacobi(a, 9, s)
     for i in range(9):
         for j in range(9):
             unit[i, j] = a[i, j] * s[i] * s[j]
         unit[i, i] += 1e-14
+    _lu_factor(unit, 9, lu, piv)
     for j in range(9):
         for i in range(9):
             col[i] = 1.0 if i == j else 0.0
-        _lu_solve(unit, col, 9, x, lu)
+        _lu_apply(lu, piv, col, 9, x)
         for i in range(9):
             out[i, j] = x[i] * s[i] * s[j]
 
 
 @_jit
-def _solve_damped(jtj, g, lam, step, unit, lu, s, rhs, x):
+def _solve_damped(jtj, g, lam, step, unit, lu, s, rhs, x, piv):
     """The Marquardt step −(JᵀJ + λ diag JᵀJ)⁻¹ g in scaled form (``estimate._solve_damped``)."""
     _jacobi(jtj, 9, s)
     for i in range(9):
@@ -287,7 +313,7 @@ def _solve_damped(jtj, g, lam, step, unit, lu, s, rhs, x):
             unit[i, j] = jtj[i, j] * s[i] * s[j]
         unit[i, i] += lam + 1e-14
         rhs[i] = g[i] * s[i]
-    _lu_solve(unit, rhs, 9, x, lu)
+    _lu_solve(unit, rhs, 9, x, lu, piv)
     for i in range(9):
         step[i] = -s[i] * x[i]
 
@@ -526,6 +552,7 @@ def _lm(theta, cost, lam, iterations, trials, jac_ready, frames, used, span, gri
     g, step, trial = sc[81:90], sc[90:99], sc[99:108]
     unit, lu = sc[108:189].reshape((9, 9)), sc[189:270].reshape((9, 9))
     s, rhs, x = sc[270:279], sc[279:288], sc[288:297]
+    piv = sc[_PIVOTS : _PIVOTS + 9]
     _clip(theta, cf)
     if not math.isfinite(cost):
         cost = _evaluate(0, theta, frames, used, span, grid, cf, c, b)
@@ -544,7 +571,7 @@ def _lm(theta, cost, lam, iterations, trials, jac_ready, frames, used, span, gri
             near = _jacobian(theta, frames, used, span, grid, cf, c, b, near)
         fresh = True
         _normal_equations(frames, used, span, theta, cf, b, jtj, g)
-        _inverse9(jtj, cov, unit, lu, s, rhs, x)
+        _inverse9(jtj, cov, unit, lu, s, rhs, x, piv)
         dec = 0.0
         for i in range(9):
             for j in range(9):
@@ -554,7 +581,7 @@ def _lm(theta, cost, lam, iterations, trials, jac_ready, frames, used, span, gri
             break
         while tried < trials:
             tried += 1
-            _solve_damped(jtj, g, lam, step, unit, lu, s, rhs, x)
+            _solve_damped(jtj, g, lam, step, unit, lu, s, rhs, x, piv)
             for i in range(9):
                 trial[i] = theta[i] + step[i]
             _clip(trial, cf)
@@ -609,7 +636,7 @@ def _initial_guess(frames, used, span, cf, theta, sc):
                 rhs[0] += frames[k, a]
                 rhs[1] += t * frames[k, a]
                 rhs[2] += t * t * frames[k, a]
-        _lu_solve(gram, rhs, 3, x, lu)
+        _lu_solve(gram, rhs, 3, x, lu, sc[_PIVOTS : _PIVOTS + 3])
         for i in range(3):
             coef[i, a] = x[i]
     t_mid = tsum / max(wsum, 1.0)
@@ -663,7 +690,7 @@ def _gate(frames, used, span, grid, theta, state, cf, c_fit, b):
                     acc += ji * b.cov[i, j] * b.jac[span, q, j] * cf[CF_SIGMA + q]
             s_mat[a, q] = acc
         s_mat[a, a] += cf[CF_SIGMA + a] ** 2
-    _lu_solve(s_mat, e, 3, x, lu)
+    _lu_solve(s_mat, e, 3, x, lu, sc[_PIVOTS : _PIVOTS + 3])
     d2 = e[0] * x[0] + e[1] * x[1] + e[2] * x[2]
     dist = math.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2)
     state[2] = d2
@@ -927,15 +954,16 @@ def _outliers(frames, used, span, cf, b):
 
 
 @_jit
-def _decide(frames, used, n, theta, cost, jac_ready, robust, cf, c_fit, c_hit, b):
+def _decide(frames, used, n, theta, cost, jac_ready, lam, robust, cf, c_fit, c_hit, b):
     """The fit of a decision and its hit (see :func:`decide_fit`); ``cost``/``jac_ready`` as
-    :func:`_lm` takes them; ``robust``: apply the outlier rule."""
+    :func:`_lm` takes them; ``lam``: the damping of its first iteration; ``robust``: apply
+    the outlier rule (its refit starts with fresh damping)."""
     span = n - 1  # the flights reach the newest frame even if it left the fit: same numbers
     grid = _on_grid(frames, used, span, cf[CF_OBS_DT])
     max_iter = int(cf[CF_MAX_ITER])
     lam0 = cf[CF_LAMBDA]
     cost, _, conv, iters, fresh, near = _lm(
-        theta, cost, lam0, max_iter, _NO_LIMIT, jac_ready, frames, used, span, grid, cf, c_fit, b
+        theta, cost, lam, max_iter, _NO_LIMIT, jac_ready, frames, used, span, grid, cf, c_fit, b
     )
     if robust and _outliers(frames, used, span, cf, b):
         cost, _, conv, more, fresh, near = _lm(
@@ -1001,13 +1029,15 @@ def decide_fit(frames, used, n, theta, robust, cf, c_fit, c_hit, b):
         (usable: converged, or stopped by the iteration budget with a reduced χ² ≤ 4; hit
         status, covariance ok, Jacobians evaluated).
     """
-    return _decide(frames, used, n, theta, math.nan, False, robust, cf, c_fit, c_hit, b)
+    return _decide(
+        frames, used, n, theta, math.nan, False, cf[CF_LAMBDA], robust, cf, c_fit, c_hit, b
+    )
 
 
 @_jit
 def decide_frame(frames, used, n, fitted, theta, state, cf, c_fit, c_hit, cp, c_plan, b, plan):
     """A decision at the new frame n − 1: gate it, then :func:`decide_fit` (starting from the
-    gate's Jacobian) and, with ``plan``, for a fit that reaches the plane,
+    gate's Jacobian and the running fit's damping) and, with ``plan``, for a fit that reaches the plane,
     :func:`plan_stroke_one` (without: another policy plans, the fit gives the uncertainty).
 
     Returns:
@@ -1018,10 +1048,15 @@ def decide_frame(frames, used, n, fitted, theta, state, cf, c_fit, c_hit, cp, c_
     grid = _on_grid(frames, used, span, cf[CF_OBS_DT])
     gated = False
     cost = math.nan
+    lam = cf[CF_LAMBDA]
     if fitted:
         gated, cost = _gate(frames, used, span, grid, theta, state, cf, c_fit, b)
+        # Warm in the damping too, as a frame's iteration is: the running fit's λ has come
+        # down with its accepted steps, and a fresh λ would hold back the steps along the
+        # poorly determined directions (spin), which then need one iteration more.
+        lam = min(state[0], lam)
     conv, status, cov_ok, _ = _decide(
-        frames, used, n, theta, cost, fitted, True, cf, c_fit, c_hit, b
+        frames, used, n, theta, cost, fitted, lam, True, cf, c_fit, c_hit, b
     )
     planned = plan and conv and status == _PLANE
     if planned:

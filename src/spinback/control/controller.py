@@ -181,12 +181,13 @@ class ControllerConfig:
         patience: frames that must agree before a ball is declined (moving away, no plane).
         iterations_per_frame: Levenberg-Marquardt iterations per frame.
         decision_iterations: Levenberg-Marquardt iterations of a decision's fit, from the
-            running fit (``fit.max_iterations`` is the batched fit's, from a cold start; from
-            the running fit 3-4 reach the decrement test). A fit stopped by this budget is used
-            if it explains its frames (reduced χ² ≤ 4): near the bounce the model is not
-            smooth and the iteration can grind on for tens of iterations (1.5-2 ms) with steps
-            that no longer move the answer (measured: the same agreement with the batched
-            decisions at 4 as at 8 or 30).
+            running fit and its damping (``fit.max_iterations`` is the batched fit's, from a
+            cold start; from the running fit most decisions reach the decrement test at the
+            third). A fit stopped by this budget is used if it explains its frames (reduced
+            χ² ≤ 4): near the bounce the model is not smooth and the iteration can grind on
+            for tens of iterations (1.5-2 ms) with steps that no longer move the answer
+            (measured, ``benchmarks/bench_controller.py``: the same agreement with the
+            batched decisions at 3 as at 4, 8 or 30).
         max_frames: frames a window holds.
         window: s, fit only the frames of the last ``window`` seconds (the fitted state moved
             to the oldest frame kept): a constant-coefficient model then only has to hold
@@ -215,7 +216,7 @@ class ControllerConfig:
     max_rejects: int = 3
     patience: int = 3
     iterations_per_frame: int = 1
-    decision_iterations: int = 4
+    decision_iterations: int = 3
     max_frames: int = 1024
     window: float | None = None
 
