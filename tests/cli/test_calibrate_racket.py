@@ -56,3 +56,31 @@ def test_refuses_a_short_log_and_a_missing_file(tmp_path) -> None:
         env={"COLUMNS": "300"},  # the path on one line of the error box
     )
     assert res.exit_code != 0 and "nope.csv" in res.output
+
+
+def test_a_calibration_without_sigma_or_bias_is_printed_and_written(tmp_path, monkeypatch) -> None:
+    """A singular fit has no σ and a log whose predicted returns never land has no bias: the
+    table says n/a and the JSON holds null, where the command used to crash on the format."""
+    import dataclasses
+
+    import spinback.reality as reality
+
+    real = reality.calibrate_racket
+
+    def without(*args, **kwargs):  # type: ignore[no-untyped-def]
+        cal = real(*args, **kwargs)
+        nan = float("nan")
+        return dataclasses.replace(
+            cal, sigma=dict.fromkeys(cal.sigma, nan), landing_bias_after=(nan, nan)
+        )
+
+    monkeypatch.setattr(reality, "calibrate_racket", without)
+    strokes, lab, _ = _log(tmp_path, 40)
+    out = tmp_path / "racket.json"
+    args = ["calibrate-racket", "--strokes", str(strokes), "--params", str(lab), "--out", str(out)]
+    res = CliRunner().invoke(app, args, env={"COLUMNS": "300"})
+    assert res.exit_code == 0, res.output
+    assert "± n/a" in res.output and "→ (n/a, n/a) mm" in res.output
+    data = json.loads(out.read_text())
+    assert data["coefficients"]["e_r"]["sigma"] is None
+    assert data["landing_bias_after_m"] == [None, None]

@@ -3,6 +3,7 @@ BallParams JSON (the given params with the fitted e_r, k_v, k_w)."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated
 
@@ -63,9 +64,16 @@ def main(
     for column in ("coefficient", "fitted ± 1σ", "prior"):
         table.add_column(column)
     for name, c in cal.to_dict()["coefficients"].items():
-        table.add_row(name, f"{c['fitted']:.4g} ± {c['sigma']:.2g}", f"{c['prior']:.4g}")
+        fitted = f"{_number(c['fitted'], '.4g')} ± {_number(c['sigma'], '.2g')}"
+        table.add_row(name, fitted, _number(c["prior"], ".4g"))
     console.print(table)
-    b0 = ", ".join(f"{1e3 * x:.0f}" for x in cal.landing_bias_before)
-    b1 = ", ".join(f"{1e3 * x:.0f}" for x in cal.landing_bias_after)
+    b0 = ", ".join(_number(1e3 * x, ".0f") for x in cal.landing_bias_before)
+    b1 = ", ".join(_number(1e3 * x, ".0f") for x in cal.landing_bias_after)
     console.print(f"median landing error (measured − predicted) x, y: ({b0}) → ({b1}) mm")
     console.print(f"wrote {write_json(out, cal.to_dict())}  (use it as --params)")
+
+
+def _number(x: float | None, spec: str) -> str:
+    """``x`` formatted, or "n/a" for a value the calibration could not compute (None, NaN: a
+    singular fit has no σ, a log whose predicted returns never land has no bias)."""
+    return "n/a" if x is None or not math.isfinite(x) else format(x, spec)
