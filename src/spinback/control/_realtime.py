@@ -1037,8 +1037,9 @@ def decide_fit(frames, used, n, theta, robust, cf, c_fit, c_hit, b):
 @_jit
 def decide_frame(frames, used, n, fitted, theta, state, cf, c_fit, c_hit, cp, c_plan, b, plan):
     """A decision at the new frame n − 1: gate it, then :func:`decide_fit` (starting from the
-    gate's Jacobian and the running fit's damping) and, with ``plan``, for a fit that reaches the plane,
-    :func:`plan_stroke_one` (without: another policy plans, the fit gives the uncertainty).
+    gate's Jacobian and the running fit's damping) and, with ``plan``, for a fit that reaches
+    the plane, :func:`plan_stroke_one` (without: another policy plans, the fit gives the
+    uncertainty).
 
     Returns:
         (gated, converged, hit status, covariance ok, planned, frames in the fit): ``b.out``
