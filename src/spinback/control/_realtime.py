@@ -328,7 +328,7 @@ def _fly(m, c, stop_on_table, dt, n_steps, n_record, fs, ob, oi, rec):
     """The first m states of ``fs`` flown as ``fly`` would (outputs zeroed first).
 
     A few balls go one at a time through the kernel's scalar loop (``fly_one``), a batch
-    (a Jacobian's 7 to 10 flights) through its block (``fly_serial``), whose vectorised loop
+    (a Jacobian's 7 or 8 flights) through its block (``fly_serial``), whose vectorised loop
     then pays for itself; both give the same numbers.
     """
     for i in range(m):
@@ -459,9 +459,10 @@ def _load_perturbed(fs, theta):
 
 @_jit
 def _fd_row(j):
-    """The flight row of the perturbation of θ_j: v and ω (j = 3..8) in rows 1..6, p (j = 0..2)
-    in rows 7..9, so that the flights without the p₀ columns are one block of 7."""
-    return j - 2 if j >= 3 else j + 7
+    """The flight row of the perturbation of θ_j: v and ω (j = 3..8) in rows 1..6, then z₀
+    (row 7), x₀ and y₀ (rows 8, 9), so that the flights a Jacobian needs are one block: 7
+    in free flight, 8 near the table (:func:`_jacobian`)."""
+    return j - 2 if j >= 3 else (7 if j == 2 else j + 8)
 
 
 @_jit
@@ -470,21 +471,24 @@ def _jacobian(theta, frames, used, span, grid, cf, c, b, near_hint):
 
     Forward differences with the batched fit's steps, in one kernel call. The p₀ columns are
     the identity unless the model comes within 1 cm of the table plane
-    (``estimate._Problem.jacobian``); their flights are flown only then (with the others when
-    ``near_hint`` says so, after them when the base flight shows it). Returns whether they
-    were needed.
+    (``estimate._Problem.jacobian``). Near it, only the z₀ column is flown (with the others
+    when ``near_hint`` says so, after them when the base flight shows it): the fit's flight
+    is the same under a horizontal shift of its start (the fit's table has no net; its edges
+    matter only to a bounce within a step of them, where no difference quotient holds), so
+    the x₀ and y₀ columns are the identity there too, exactly, where the batched fit's
+    quotients give it to ~1e-10. Returns whether z₀ was needed.
     """
     fs, pos, jac = b.fl_state, b.pos, b.jac
     _load_perturbed(fs, theta)
-    _model(0, _N_FLIGHTS if near_hint else 7, frames, span, grid, cf, c, b)
+    _model(0, 8 if near_hint else 7, frames, span, grid, cf, c, b)
     near = b.zmin[0] < cf[CF_R] + _EVENT_MARGIN
     if near and not near_hint:
-        _model(7, 3, frames, span, grid, cf, c, b)
+        _model(7, 1, frames, span, grid, cf, c, b)
     for k in range(span + 1):
         for a in range(3):
             w = (1.0 / cf[CF_SIGMA + a]) if used[k] else 0.0
             for j in range(9):
-                if j < 3 and not near:
+                if j < 2 or (j == 2 and not near):
                     jac[k, a, j] = w if j == a else 0.0
                 else:
                     jac[k, a, j] = (pos[_fd_row(j), k, a] - pos[0, k, a]) / _FD_STEP[j] * w
@@ -544,7 +548,7 @@ def _lm(theta, cost, lam, iterations, trials, jac_ready, frames, used, span, gri
 
     Returns:
         (cost, λ, converged, Jacobians evaluated, the last Jacobian's flights are those of
-        the final θ (rows 1..9 intact), its p₀ columns were flown).
+        the final θ (rows 1..7 intact), its p₀ columns were flown).
     """
     sc = b.scratch
     jtj = sc[0:81].reshape((9, 9))
@@ -982,16 +986,19 @@ def _decide(frames, used, n, theta, cost, jac_ready, lam, robust, cf, c_fit, c_h
             b,
         )
         iters += more
-    # The flights of θ and its perturbations over the frames: those of the last Jacobian when
-    # it was taken at θ (a converged fit), with the p₀ rows flown if it had no need of them.
+    # The flights of θ and its perturbations over the frames (the hit's covariance continues
+    # all of them): those of the last Jacobian when it was taken at θ (a converged fit), with
+    # the p₀ rows it had no need of flown now.
     if not fresh:
         near = _jacobian(theta, frames, used, span, grid, cf, c_fit, b, True)
-    elif not near:
-        for i in range(7, _N_FLIGHTS):
+    first = 8 if near or not fresh else 7
+    for j in range(3):
+        i = _fd_row(j)
+        if i >= first:
             for q in range(9):
                 b.fl_state[i, q] = theta[q]
-            b.fl_state[i, i - 7] += _FD_STEP[i - 7]
-        _model(7, 3, frames, span, grid, cf, c_fit, b)
+            b.fl_state[i, j] += _FD_STEP[j]
+    _model(first, _N_FLIGHTS - first, frames, span, grid, cf, c_fit, b)
     # A fit stopped by the iteration budget is used when it explains its frames (reduced χ²
     # at most 4): it sits at a minimum where the model is not smooth (the bounce), where the
     # iteration only grinds on with steps far below the fit's uncertainty.
