@@ -9,7 +9,14 @@ from spinback.control.controller import ControllerConfig, StrokeController, _Com
 from spinback.control.planner import plan_stroke
 from spinback.env.episode import TaskConfig, sample_tasks
 from spinback.physics import BallParams, Table
-from spinback.physics._kernel import N_OUT_FLOAT, N_OUT_INT, flight_constants, fly_one, fly_serial
+from spinback.physics._kernel import (
+    N_OUT_FLOAT,
+    N_OUT_INT,
+    OI_BOUNCES,
+    flight_constants,
+    fly_one,
+    fly_serial,
+)
 
 PARAMS = BallParams()
 
@@ -136,3 +143,40 @@ def test_small_solves_equal_numpy() -> None:
         a = j.T @ j
         rt._inverse9(a, inv, unit, lu, s, col, x, piv)
         np.testing.assert_allclose(inv @ a, np.eye(9), atol=1e-8)
+
+
+def test_the_fit_flight_is_the_same_under_a_horizontal_shift() -> None:
+    """What lets the compiled fit take its x₀, y₀ Jacobian columns as the identity through the
+    bounce: on the fit's table (no net) a start shifted horizontally gives the same flight,
+    shifted, bounce and spin included."""
+    rng = np.random.default_rng(3)
+    m = 200
+    state = np.column_stack(
+        [
+            rng.uniform(-0.5, 0.5, m),
+            rng.uniform(-1.4, -1.2, m),
+            rng.uniform(0.1, 0.5, m),
+            rng.uniform(-1, 1, m),
+            rng.uniform(3, 7, m),
+            rng.uniform(-1, 2, m),
+            rng.uniform(-300, 300, (m, 3)),
+        ]
+    )
+    shift = np.zeros(9)
+    shift[:2] = 0.013, -0.021
+    c = flight_constants(PARAMS, Table().without_net(), 1e9, 1.0)
+    runs = []
+    for start in (state, state + shift):
+        ob = np.zeros((m, N_OUT_FLOAT))
+        oi = np.zeros((m, N_OUT_INT), dtype=np.int32)
+        rec = np.zeros((m, 120, 3))
+        fly_serial(start, c, False, 0.008, 119, 120, ob, oi, rec)
+        runs.append((oi, rec))
+    (oi0, rec0), (oi1, rec1) = runs
+    # One bounce in both: the others leave the footprint (a shifted second bounce can fall
+    # on the other side of the table's edge; the fit's 1e-6 m steps never meet an edge).
+    bounced = (oi0[:, OI_BOUNCES] == 1) & (oi1[:, OI_BOUNCES] == 1)
+    assert bounced.sum() >= 50
+    np.testing.assert_allclose(
+        rec1[bounced] - rec0[bounced], np.broadcast_to(shift[:3], rec0[bounced].shape), atol=1e-12
+    )
