@@ -15,6 +15,8 @@ each summary is its command's own).
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from typing import Annotated, Any
 
 import typer
@@ -157,5 +159,48 @@ def _root(
     console.stderr = False
 
 
+#: ``spinback predict`` fits of at most this many points run the flight kernels interpreted.
+INTERPRETED_POINTS = 40
+
+
+def interpret_small_fit(argv: list[str]) -> bool:
+    """Have numba run the kernels as plain Python in a ``spinback predict`` of few points.
+
+    One ball's fit of the default 20 points flies about 9,000 ball-steps: about 0.1 s as
+    Python, against numba's own start-up of about 0.7 s (its import, then its CPU target's
+    set-up at the first call of a cached kernel), so the command takes 0.9 s instead of 1.3
+    (docs/performance.md). It is the same source, run by the interpreter
+    (``NUMBA_DISABLE_JIT``), so the same numbers (tests/cli/test_predict_startup.py). From
+    about 45 points the compiled kernels pay for their start-up; above
+    :data:`INTERPRETED_POINTS` they are used. Only for the console entry point, before
+    numba is imported, and never over a ``NUMBA_DISABLE_JIT`` the user has set.
+
+    Args:
+        argv: the command line after the program name.
+
+    Returns:
+        Whether the kernels will run interpreted.
+    """
+    if not argv or argv[0] != "predict" or "numba" in sys.modules:
+        return False
+    if "NUMBA_DISABLE_JIT" in os.environ:
+        return False
+    points = 20
+    for i, arg in enumerate(argv):
+        value = arg.partition("=")[2] if arg.startswith("--points=") else None
+        if arg == "--points" and i + 1 < len(argv):
+            value = argv[i + 1]
+        if value is not None:
+            try:
+                points = int(value)
+            except ValueError:
+                return False  # typer refuses it with its own message
+    if points > INTERPRETED_POINTS:
+        return False
+    os.environ["NUMBA_DISABLE_JIT"] = "1"
+    return True
+
+
 def main() -> None:  # pragma: no cover - console entry point
+    interpret_small_fit(sys.argv[1:])
     app(prog_name="spinback")
