@@ -17,6 +17,13 @@ the along-track and across-track parts and of the equivalent clock error, the sh
 along-track errors that are ahead, and the range of the decision's time after the first bounce
 (negative: the decision came before it, and the bounce is in the prediction). ``--per-record``
 adds one line per recording.
+
+``--hindsight S`` adds, per data set, what the model can do with the answer in hand: the
+state and spin fitted (:func:`spinback.control.estimate.fit_flight_state`, the replay's σ and
+spin prior) to every frame of the last S seconds up to and including the evaluation frame,
+and the median distance of that fitted flight from the recorded positions at the last frames
+(the evaluation frame first). A prediction cannot be expected to do better at the
+evaluation frame than this fit through it.
 """
 
 from __future__ import annotations
@@ -26,8 +33,10 @@ import argparse
 import numpy as np
 
 from spinback.calibrate import calibrate, load_datasets, split_alternating
+from spinback.control.estimate import fit_flight_state, positions_at
 from spinback.data import Trajectory, find_bounces
 from spinback.experiments.replay import evaluation_frame, recording_name, replay
+from spinback.physics import BallParams
 
 
 def _direction(trajectory: Trajectory, k: int) -> np.ndarray:
@@ -42,10 +51,39 @@ def _direction(trajectory: Trajectory, k: int) -> np.ndarray:
     return v
 
 
+def _hindsight(
+    name: str, recordings: list[Trajectory], params: BallParams, span: float, last: int = 8
+) -> None:
+    """The fit through the evaluation frame (module docstring): its residuals at the end."""
+    rows = []
+    for tr in recordings:
+        k = evaluation_frame(tr, params.r)
+        seg = np.flatnonzero((tr.t >= tr.t[k] - span) & (tr.t <= tr.t[k]))
+        if seg.size < last + 4:
+            continue
+        t, p = tr.t[seg], tr.positions[seg]
+        fit = fit_flight_state(t, p, params, noise=0.002, spin_sigma=300.0 / np.sqrt(3.0))
+        model = positions_at(fit.p0[None], fit.v0[None], fit.w[None], (t - t[0])[None], params)
+        rows.append(np.linalg.norm(model[0] - p, axis=1)[::-1][:last])
+    if not rows:
+        print(f"{name}: no recording spans {span:g} s")
+        return
+    med = 1e3 * np.median(np.array(rows), axis=0)
+    print(
+        f"{name}: fitted through the last {span:g} s ({len(rows)} recordings), median distance"
+        " to the recorded frames, the evaluation frame first: "
+        + " ".join(f"{x:.1f}" for x in med)
+        + " mm"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--lead", type=float, default=0.15, help="decision lead, s")
     parser.add_argument("--per-record", action="store_true", help="one line per recording")
+    parser.add_argument(
+        "--hindsight", type=float, default=0.0, help="s, fit the last S s through the frame"
+    )
     args = parser.parse_args()
     for name, recordings in load_datasets().items():
         cal_half, eval_half = split_alternating(recordings)
@@ -74,6 +112,8 @@ def main() -> None:
                     f"({1e3 * a / speed:+.1f} ms), across {1e3 * across[-1]:.1f} mm, "
                     f"decided {after:+.3f} s after the bounce"
                 )
+        if args.hindsight > 0:
+            _hindsight(name, eval_half, params, args.hindsight)
         if not total:
             print(f"{name}: no recording scored")
             continue
