@@ -21,11 +21,9 @@ from spinback.physics._kernel import (
 PARAMS = BallParams()
 
 
-def test_fly_one_is_the_block_kernel_for_one_ball() -> None:
-    """The scalar single-ball loop gives the blocked kernel's numbers to the last bit."""
-    rng = np.random.default_rng(0)
-    m = 300
-    state = np.column_stack(
+def _starts(rng: np.random.Generator, m: int) -> np.ndarray:
+    """(m, 9) serve-like states at the server's end of the table: p, v, ω."""
+    return np.column_stack(
         [
             rng.uniform(-0.5, 0.5, m),
             rng.uniform(-1.4, -1.2, m),
@@ -36,6 +34,13 @@ def test_fly_one_is_the_block_kernel_for_one_ball() -> None:
             rng.uniform(-300, 300, (m, 3)),
         ]
     )
+
+
+def test_fly_one_is_the_block_kernel_for_one_ball() -> None:
+    """The scalar single-ball loop gives the blocked kernel's numbers to the last bit."""
+    rng = np.random.default_rng(0)
+    m = 300
+    state = _starts(rng, m)
     cases = (
         (Table().without_net(), False, 1e9, 80),  # the fit's flights
         (Table(), False, 1.57, 0),  # to the hitting plane: net, bounce, stop plane
@@ -151,17 +156,7 @@ def test_the_fit_flight_is_the_same_under_a_horizontal_shift() -> None:
     shifted, bounce and spin included."""
     rng = np.random.default_rng(3)
     m = 200
-    state = np.column_stack(
-        [
-            rng.uniform(-0.5, 0.5, m),
-            rng.uniform(-1.4, -1.2, m),
-            rng.uniform(0.1, 0.5, m),
-            rng.uniform(-1, 1, m),
-            rng.uniform(3, 7, m),
-            rng.uniform(-1, 2, m),
-            rng.uniform(-300, 300, (m, 3)),
-        ]
-    )
+    state = _starts(rng, m)
     shift = np.zeros(9)
     shift[:2] = 0.013, -0.021
     c = flight_constants(PARAMS, Table().without_net(), 1e9, 1.0)
