@@ -26,12 +26,13 @@ processes, several milliseconds at a time). Both are printed, with the load aver
 targets: update p99 ≤ 100 µs, decision p99 ≤ 0.5 ms (stream-fit) and ≤ 1 ms (DRL), first
 update ≤ 1 s.
 
-Last measured (``--balls 150 --agreement 0``, 2 shared vCPUs at load 4.2-5.1; µs, median /
-p99 / max, min over replays; the code without and with the compiled networks, back to back):
-decision stream-fit 621 / 4794 / 4932 → 527 / 839 / 915 (simulated), 564 / 821 / 896 →
-377 / 637 / 4653 (recorded); physics DRL fed the fit 2617 / 7570 / 7654 → 666 / 1076 / 4917
-(at load 2.9-3.9: 646 / 931 / 1042); paper-encoder DRL 2158 / 6806 / 7105 → 731 / 1221 /
-1388; update 58 / 127 / 185 → 62 / 125 / 4244.
+Last measured (``--balls 150 --agreement 0``, 2 vCPUs, quiet: load average 0.9-1.1 with the
+benchmark itself; µs, median / p99 / max, min over replays; the code before and after the
+warm decision damping, the 3-iteration budget and the 8-flight Jacobians near the table,
+alternated twice): decision stream-fit 293 / 456-470 / 517-562 → 239-248 / 411-423 / 511-516
+(simulated), 229-230 / 331-346 / 374-387 → 211-223 / 319-322 / 385-395 (recorded); physics
+DRL fed the fit 397-405 / 570-655 → 358-362 / 557-565; paper-encoder DRL 450-466 / 677-718
+→ 408-410 / 613-626; update 42-43 / 82-83 / 105-107 → 41-42 / 73-75 / 98-101 (simulated).
 docs/performance.md keeps the tables.
 """
 
