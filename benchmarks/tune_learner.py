@@ -2,9 +2,11 @@
 
 Run: ``.venv/bin/python benchmarks/tune_learner.py TAG GROUP ['{"episodes": 20000, ...}']``.
 The JSON holds TrainConfig fields to change (``"lead": 0.15`` tunes the streaming learner
-against ``stream-fit``). Training uses seed 100 and the scores use seed 100's own test balls:
-the study reports seeds 0, 1, 2..., so no setting is chosen on a reported seed's balls. The run
-folder is ``runs/tune/TAG-GROUP`` (replaced); one JSON line goes to stdout.
+against ``stream-fit``). ``--planner parabolic`` deploys both policies through that planner
+(the paper's racket-motion module; train with ``"planner": "parabolic"`` too). Training uses
+seed 100 and the scores use seed 100's own test balls: the study reports seeds 0, 1, 2..., so
+no setting is chosen on a reported seed's balls. The run folder is ``runs/tune/TAG-GROUP``
+(replaced); one JSON line goes to stdout.
 """
 
 from __future__ import annotations
@@ -17,7 +19,6 @@ from pathlib import Path
 
 from spinback.experiments.evaluate import evaluate_policy, make_policy
 from spinback.learning.config import TrainConfig
-from spinback.learning.policy import DrlPolicy
 from spinback.learning.train import train
 from spinback.physics import BallParams
 
@@ -32,6 +33,7 @@ def main() -> None:
     parser.add_argument("group")
     parser.add_argument("changes", nargs="?", default="{}", help="TrainConfig fields, JSON")
     parser.add_argument("--test-episodes", type=int, default=1000)
+    parser.add_argument("--planner", default=None, help="deploy with this planner")
     args = parser.parse_args()
     changes = json.loads(args.changes)
     out = Path("runs/tune") / f"{args.tag}-{args.group}"
@@ -43,8 +45,8 @@ def main() -> None:
     baseline = "fit" if config.lead is None else "stream-fit"
     rows = {}
     for name, policy in (
-        ("drl", DrlPolicy.load(out)),
-        (baseline, make_policy(baseline, args.group, BallParams())),
+        ("drl", make_policy("drl", args.group, BallParams(), planner=args.planner, checkpoint=out)),
+        (baseline, make_policy(baseline, args.group, BallParams(), planner=args.planner)),
     ):
         evaluation = evaluate_policy(
             policy,
