@@ -988,16 +988,10 @@ def _decide(frames, used, n, theta, cost, jac_ready, lam, robust, cf, c_fit, c_h
         iters += more
     # The flights of θ and its perturbations over the frames (the hit's covariance continues
     # all of them): those of the last Jacobian when it was taken at θ (a converged fit), with
-    # the p₀ rows it had no need of flown now.
+    # the p₀ rows it had no need of flown now (its _load_perturbed loaded every row at θ).
     if not fresh:
         near = _jacobian(theta, frames, used, span, grid, cf, c_fit, b, True)
     first = 8 if near or not fresh else 7
-    for j in range(3):
-        i = _fd_row(j)
-        if i >= first:
-            for q in range(9):
-                b.fl_state[i, q] = theta[q]
-            b.fl_state[i, j] += _FD_STEP[j]
     _model(first, _N_FLIGHTS - first, frames, span, grid, cf, c_fit, b)
     # A fit stopped by the iteration budget is used when it explains its frames (reduced χ²
     # at most 4): it sits at a minimum where the model is not smooth (the bounce), where the
