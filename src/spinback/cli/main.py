@@ -159,6 +159,8 @@ def _root(
     console.stderr = False
 
 
+#: ``spinback predict``'s default ``--points`` (read here before the command is parsed).
+PREDICT_POINTS = 20
 #: ``spinback predict`` fits of at most this many points run the flight kernels interpreted.
 INTERPRETED_POINTS = 40
 
@@ -185,7 +187,7 @@ def interpret_small_fit(argv: list[str]) -> bool:
         return False
     if "NUMBA_DISABLE_JIT" in os.environ:
         return False
-    points = 20
+    points = PREDICT_POINTS
     for i, arg in enumerate(argv):
         value = arg.partition("=")[2] if arg.startswith("--points=") else None
         if arg == "--points" and i + 1 < len(argv):

@@ -22,6 +22,7 @@ from spinback.cli._common import (
     read_json_object,
     write_json,
 )
+from spinback.cli.main import PREDICT_POINTS
 from spinback.data import DataError, read_recording
 
 #: Rows read per point fitted (room for dropped gross outliers).
@@ -76,7 +77,9 @@ def main(
     json_out: Annotated[
         Path, typer.Option("--json", help="Write the prediction JSON here (- for stdout).")
     ],
-    points: Annotated[int, typer.Option(min=3, help="Samples to fit, from the first.")] = 20,
+    points: Annotated[
+        int, typer.Option(min=3, help="Samples to fit, from the first.")
+    ] = PREDICT_POINTS,
     params: ParamsOption = None,
     label: Annotated[
         str | None,
