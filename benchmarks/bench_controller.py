@@ -55,7 +55,13 @@ from spinback.control.types import RacketCommand
 from spinback.env.episode import TaskConfig, play, sample_tasks
 from spinback.env.observe import frames_before
 from spinback.experiments.evaluate import make_policy
-from spinback.experiments.replay import RECORDED_WINDOW, _fit_config, evaluation_frame
+from spinback.experiments.replay import (
+    RECORDED_NOISE,
+    RECORDED_SPIN_RANGE,
+    RECORDED_WINDOW,
+    _fit_config,
+    evaluation_frame,
+)
 from spinback.physics import BallParams
 
 FIRST_UPDATE = """
@@ -272,7 +278,7 @@ def main() -> None:
                 y_hit=y_eval,
                 table="net-free",
                 camera_interval=float(np.median(steps)),
-                fit=_fit_config(0.002, 300.0),
+                fit=_fit_config(RECORDED_NOISE, RECORDED_SPIN_RANGE),
                 max_speed=1e6,
                 window=RECORDED_WINDOW,
             )

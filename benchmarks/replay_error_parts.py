@@ -35,7 +35,13 @@ import numpy as np
 from spinback.calibrate import calibrate, load_datasets, split_alternating
 from spinback.control.estimate import fit_flight_state, positions_at
 from spinback.data import Trajectory, find_bounces
-from spinback.experiments.replay import evaluation_frame, recording_name, replay
+from spinback.experiments.replay import (
+    RECORDED_NOISE,
+    RECORDED_SPIN_RANGE,
+    evaluation_frame,
+    recording_name,
+    replay,
+)
 from spinback.physics import BallParams
 
 
@@ -62,7 +68,8 @@ def _hindsight(
         if seg.size < last + 4:
             continue
         t, p = tr.t[seg], tr.positions[seg]
-        fit = fit_flight_state(t, p, params, noise=0.002, spin_sigma=300.0 / np.sqrt(3.0))
+        sigma_w = RECORDED_SPIN_RANGE / np.sqrt(3.0)
+        fit = fit_flight_state(t, p, params, noise=RECORDED_NOISE, spin_sigma=sigma_w)
         model = positions_at(fit.p0[None], fit.v0[None], fit.w[None], (t - t[0])[None], params)
         rows.append(np.linalg.norm(model[0] - p, axis=1)[::-1][:last])
     if not rows:

@@ -35,6 +35,8 @@ from spinback.physics import BallParams
 
 __all__ = [
     "LEADS",
+    "RECORDED_NOISE",
+    "RECORDED_SPIN_RANGE",
     "RECORDED_WINDOW",
     "Latency",
     "ReplayRecord",
@@ -52,6 +54,9 @@ LEADS = (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4)
 #: 25 mm median there, 0.15 s 6 and 15 mm): a constant-coefficient model holds over short
 #: spans of a real flight better than over its whole second.
 RECORDED_WINDOW = 0.15
+#: m, σ of one recorded position sample, and rad/s, W of the spin prior (σ_ω = W/√3): the
+#: controller's fit for recordings.
+RECORDED_NOISE, RECORDED_SPIN_RANGE = 0.002, 300.0
 
 
 def recording_name(trajectory: Trajectory) -> str:
@@ -210,8 +215,8 @@ def replay_one(
     params: BallParams,
     *,
     lead: float,
-    noise: float = 0.002,
-    spin_range: float = 300.0,
+    noise: float = RECORDED_NOISE,
+    spin_range: float = RECORDED_SPIN_RANGE,
     window: float | None = RECORDED_WINDOW,
     dataset: str = "",
     latency: Latency | None = None,
@@ -296,8 +301,8 @@ def replay(
     *,
     lead: float = 0.15,
     leads: Sequence[float] = LEADS,
-    noise: float = 0.002,
-    spin_range: float = 300.0,
+    noise: float = RECORDED_NOISE,
+    spin_range: float = RECORDED_SPIN_RANGE,
     window: float | None = RECORDED_WINDOW,
 ) -> ReplayReport:
     """Replay every recording at ``lead`` (with latencies) and at each of ``leads``.
