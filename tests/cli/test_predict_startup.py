@@ -32,11 +32,11 @@ def _recording(tmp_path):  # type: ignore[no-untyped-def]
     return path
 
 
-def _predict(tmp_path, name: str, extra: dict[str, str], *args: str) -> tuple[bytes, str]:  # type: ignore[no-untyped-def]
+def _predict(recording, name: str, extra: dict[str, str], *args: str) -> tuple[bytes, str]:  # type: ignore[no-untyped-def]
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_JIT"} | extra
-    out = tmp_path / f"{name}.json"
+    out = recording.with_name(f"{name}.json")
     res = subprocess.run(
-        [sys.executable, "-c", RUN, "predict", "--trajectory", str(_recording(tmp_path)),
+        [sys.executable, "-c", RUN, "predict", "--trajectory", str(recording),
          "--json", str(out), *args],
         capture_output=True, text=True, env=env, check=False, timeout=600,
     )  # fmt: skip
@@ -45,12 +45,13 @@ def _predict(tmp_path, name: str, extra: dict[str, str], *args: str) -> tuple[by
 
 
 def test_few_points_run_interpreted_with_the_compiled_numbers(tmp_path) -> None:
-    fast, how = _predict(tmp_path, "default", {})
+    recording = _recording(tmp_path)
+    fast, how = _predict(recording, "default", {})
     assert how == "interpreted"
-    compiled, how = _predict(tmp_path, "compiled", {"NUMBA_DISABLE_JIT": "0"})
+    compiled, how = _predict(recording, "compiled", {"NUMBA_DISABLE_JIT": "0"})
     assert how == "compiled"  # the user's setting wins
     assert fast == compiled
-    _, how = _predict(tmp_path, "many", {}, "--points", str(cli_main.INTERPRETED_POINTS + 1))
+    _, how = _predict(recording, "many", {}, "--points", str(cli_main.INTERPRETED_POINTS + 1))
     assert how == "compiled"
 
 
