@@ -345,6 +345,35 @@ def _check_step(p: FloatArray, v: FloatArray, w: FloatArray, params: BallParams,
         )
 
 
+#: The ITTF table, the default of every flight.
+_DEFAULT_TABLE = Table()
+_SQRT3 = math.sqrt(3.0)
+
+
+def _start_vectors(
+    p: ArrayLike, v: ArrayLike, w: ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """p, v, w as finite (N, 3) float64 arrays of one shape, or a ValueError naming the bad
+    one. The common case (three (N, 3) float64 arrays) is checked in one pass."""
+    if (
+        all(isinstance(x, np.ndarray) and x.dtype == np.float64 for x in (p, v, w))
+        and p.ndim == 2  # type: ignore[union-attr]
+        and p.shape[1] == 3  # type: ignore[union-attr]
+        and p.shape == v.shape == w.shape  # type: ignore[union-attr]
+        and np.isfinite(p).all()
+        and np.isfinite(v).all()
+        and np.isfinite(w).all()
+    ):
+        return p, v, w  # type: ignore[return-value]
+    pa = np.atleast_2d(as_vectors(p, "p"))
+    va = np.atleast_2d(as_vectors(v, "v"))
+    wa = np.atleast_2d(as_vectors(w, "w"))
+    if not (pa.ndim == va.ndim == wa.ndim == 2):
+        raise ValueError("p, v, w must be (N, 3) arrays")
+    pa, va, wa = np.broadcast_arrays(pa, va, wa)
+    return pa, va, wa
+
+
 def fly(
     p: ArrayLike,
     v: ArrayLike,
@@ -392,13 +421,8 @@ def fly(
             (k_m‖ω‖·dt > :data:`MAX_ROTATION_STEP`); names the first such ball and the
             likely cause.
     """
-    table = table or Table()
-    pa = np.atleast_2d(as_vectors(p, "p"))
-    va = np.atleast_2d(as_vectors(v, "v"))
-    wa = np.atleast_2d(as_vectors(w, "w"))
-    if not (pa.ndim == va.ndim == wa.ndim == 2):
-        raise ValueError("p, v, w must be (N, 3) arrays")
-    pa, va, wa = np.broadcast_arrays(pa, va, wa)
+    table = table or _DEFAULT_TABLE
+    pa, va, wa = _start_vectors(p, v, w)
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be positive and finite, got {dt!r}")
     if not (math.isfinite(t_max) and t_max > 0):
@@ -410,7 +434,9 @@ def fly(
     if y_stop is not None and not math.isfinite(y_stop):
         raise ValueError(f"y_stop must be finite, got {y_stop!r}")
     n = pa.shape[0]
-    _check_step(pa, va, wa, params, dt)
+    # A bound first: ‖ω‖ ≤ √3 max|ωᵢ|, so most calls need no norms.
+    if not params.k_m * _SQRT3 * float(np.abs(wa).max(initial=0.0)) * dt <= MAX_ROTATION_STEP:
+        _check_step(pa, va, wa, params, dt)
     state = np.ascontiguousarray(np.concatenate([pa, va, wa], axis=1))
     # No stop plane: put it out of the world so that it is never crossed.
     ys = float(y_stop) if y_stop is not None else 1e9 * y_direction
@@ -424,8 +450,8 @@ def fly(
     kernel = fly_parallel if parallel else fly_serial
     kernel(state, consts, bool(stop_on_table), float(dt), n_steps, int(n_record), ob, oi, rec)
     status = oi[:, OI_STATUS].astype(np.int8)
-    diverged = np.flatnonzero(status == FlightStatus.DIVERGED)
-    if diverged.size:
+    if (status == FlightStatus.DIVERGED).any():
+        diverged = np.flatnonzero(status == FlightStatus.DIVERGED)
         i = int(diverged[0])
         raise PhysicsError(
             f"flight of ball {i} diverged (p0={pa[i].tolist()}, v0={va[i].tolist()}, "
