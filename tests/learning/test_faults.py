@@ -25,7 +25,7 @@ from spinback.learning.config import TrainConfig
 from spinback.learning.encoder import TrajectoryEncoder, pretrain_encoder
 from spinback.learning.nets import build
 from spinback.learning.policy import load_state, save_state
-from spinback.learning.train import train
+from spinback.learning.train import _CHECKPOINT_FORMAT, train
 from spinback.physics import BallParams
 from tests.tiny import TINY_TRAIN
 
@@ -215,8 +215,18 @@ def test_a_malformed_checkpoint_is_refused_on_resume(files, tmp_path) -> None:
     shutil.copytree(files["ref"], run)
     for name in ("policy.pt", "result.json", manifest.MANIFEST):
         (run / name).unlink()
-    save_state(run / "checkpoint.pt", {"format": 1, "agent": {"actor": {}}})
+    save_state(run / "checkpoint.pt", {"format": _CHECKPOINT_FORMAT, "agent": {"actor": {}}})
     with pytest.raises(ValueError, match="is not a checkpoint of this run"):
+        train(CONFIG, run, params=PARAMS)
+
+
+def test_a_checkpoint_of_an_older_format_is_refused_with_what_to_do(files, tmp_path) -> None:
+    run = tmp_path / "run"
+    shutil.copytree(files["ref"], run)
+    for name in ("policy.pt", "result.json", manifest.MANIFEST):
+        (run / name).unlink()
+    save_state(run / "checkpoint.pt", {"format": 1, "agent": {"actor": {}}})
+    with pytest.raises(ValueError, match=r"unknown format 1 .*remove it to restart"):
         train(CONFIG, run, params=PARAMS)
 
 

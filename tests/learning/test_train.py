@@ -10,11 +10,18 @@ import pytest
 import torch
 
 from spinback.env import TaskConfig, play, sample_tasks
+from spinback.learning import train as train_module
 from spinback.learning.agent import Actor
 from spinback.learning.config import TrainConfig
 from spinback.learning.nets import build
 from spinback.learning.policy import DrlPolicy, load_state
-from spinback.learning.train import LOG_COLUMNS, train
+from spinback.learning.train import (
+    ENCODER_NEUTRAL_FIELDS,
+    LOG_COLUMNS,
+    EpisodeStore,
+    task_config,
+    train,
+)
 from spinback.physics import BallParams
 
 TINY = TrainConfig(
@@ -121,6 +128,97 @@ def test_resume_after_an_interruption_ends_like_an_uninterrupted_run(runs, tmp_p
     a, b = load_state(run / "checkpoint.pt"), load_state(runs["a"] / "checkpoint.pt")
     assert a["rng"] == b["rng"]
     assert torch.equal(a["buffer"]["states"], b["buffer"]["states"])
+
+
+def test_balls_drawn_in_chunks_resume_across_a_chunk_boundary(tmp_path, monkeypatch) -> None:
+    """Chunks of 400 episodes (two batches): a run stopped inside the second chunk draws that
+    chunk again from its own generator and ends like an uninterrupted run."""
+    monkeypatch.setattr(train_module, "EPISODE_CHUNK", 400)
+    whole, run = tmp_path / "whole", tmp_path / "interrupted"
+    train(TINY, whole)
+
+    def stop_at_1000(phase: str, done: int, total: int, info: dict) -> None:
+        if phase == "agent" and done == 1000:  # past the checkpoint at 800, in chunk 2
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        train(TINY, run, progress=stop_at_1000)
+    assert load_state(run / "checkpoint.pt")["episodes"] == 800
+    train(TINY, run)
+    assert (run / "log.csv").read_text() == (whole / "log.csv").read_text()
+    assert _same_weights(run, whole)
+
+
+def test_a_chunks_balls_are_the_same_whatever_the_batch() -> None:
+    """Within a chunk, episode k's ball does not depend on the batch that asks for it."""
+    config = TINY.replace(episodes=600)
+
+    def chunks(batch: int):
+        return train_module._EpisodeChunks(
+            config.replace(episodes_per_batch=batch),
+            task_config(config),
+            BallParams(),
+            np.random.SeedSequence(5),
+            build(lambda: train_module.make_encoder(config), torch.Generator().manual_seed(0)),
+        )
+
+    first, _ = chunks(600).batch(0, 600)
+    again, _ = chunks(300).batch(300, 300)
+    np.testing.assert_array_equal(first.positions[300:], again.positions)
+    np.testing.assert_array_equal(first.target[300:], again.target)
+
+
+def test_a_run_that_differs_only_in_agent_fields_shares_the_encoder_and_episodes(
+    runs, tmp_path, monkeypatch
+) -> None:
+    """The study's paper-set-up learner: taking spinback's learner's encoder and episodes
+    gives the very run it would have made with its own pre-training and draws."""
+    other = TINY.replace(planner="parabolic", actor_prior_weight=0.0, residual_floor=100.0)
+    assert {k for k, v in other.to_dict().items() if TINY.to_dict()[k] != v} == set(
+        ENCODER_NEUTRAL_FIELDS
+    )
+    store = EpisodeStore()
+    base, own, shared = tmp_path / "base", tmp_path / "own", tmp_path / "shared"
+    train(TINY, base, episodes=store)  # fills the store, and is the run it always was
+    assert (base / "log.csv").read_text() == (runs["a"] / "log.csv").read_text()
+    train(other, own)
+
+    def no_draws(*args, **kwargs):
+        raise AssertionError("drew balls that the store holds")
+
+    monkeypatch.setattr(train_module, "sample_tasks", no_draws)
+    seen = []
+    train(other, shared, encoder_from=base, episodes=store, progress=lambda p, *a: seen.append(p))
+    assert "encoder" not in seen  # no pre-training step
+    a, b = load_state(own / "encoder.pt")["encoder"], load_state(shared / "encoder.pt")["encoder"]
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    assert (own / "log.csv").read_text() == (shared / "log.csv").read_text()
+    assert _same_weights(own, shared)
+
+
+def test_a_store_serves_only_the_run_of_its_episodes(runs, tmp_path) -> None:
+    """Another seed's run empties the store first, and trains as it would without it."""
+    store = EpisodeStore()
+    train(TINY.replace(seed=1), tmp_path / "seed1", episodes=store)
+    train(TINY, tmp_path / "seed0", episodes=store)
+    assert (tmp_path / "seed1" / "log.csv").read_text() == (runs["seed1"] / "log.csv").read_text()
+    assert (tmp_path / "seed0" / "log.csv").read_text() == (runs["a"] / "log.csv").read_text()
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"encoder_steps": 61}, r"differs in: encoder_steps\); only actor_prior_weight"),
+        ({"seed": 3}, r"differs in: seed\)"),
+    ],
+)
+def test_an_encoder_of_another_pre_training_is_not_taken(runs, tmp_path, change, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        train(TINY.replace(**change), tmp_path / "run", encoder_from=runs["a"])
+    with pytest.raises(ValueError, match="other ball parameters"):
+        train(TINY, tmp_path / "other", params=BallParams(C_d=0.4), encoder_from=runs["a"])
+    with pytest.raises(ValueError, match="no finished encoder pre-training"):
+        train(TINY, tmp_path / "none", encoder_from=tmp_path)
 
 
 def _mtimes(run) -> dict[str, int]:

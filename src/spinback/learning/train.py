@@ -12,15 +12,19 @@ One call of :func:`train` fills a run folder (every path stays inside it)::
     manifest.json  sizes and SHA-256 of the finished policy's files (spinback._util.manifest)
     .lock          the folder's lock (spinback._util.lock)
 
-Episodes are simulated in batches (``sample_tasks`` → encode → act with exploration noise →
+Episodes are simulated in batches (encode → act with exploration noise →
 :func:`~spinback.learning.policy.deploy` → ``play``); after each batch the agent takes
 ``updates_per_batch`` gradient steps. The encoder is frozen while the agent trains, so each
-ball's state is computed once.
+ball's state is computed once. The batches' balls (``sample_tasks``) do not depend on the
+agent, so they are drawn a chunk of batches at a time (:data:`EPISODE_CHUNK` episodes, each
+chunk from its own generator spawned from the episodes stream): the serve generator's
+rejection rounds then cost a tenth as many calls.
 
 **Resuming.** Calling :func:`train` again on an interrupted folder (the same config) continues
 from the last checkpoint and ends with the same numbers, bit for bit, as an uninterrupted run:
 checkpoints hold the weights, optimiser states, replay buffer, the numpy generators' states and
-the progress, and they are taken only between batches. The encoder's pre-training saves its
+the progress, and they are taken only between batches (a chunk of balls is drawn again from its
+own generator). The encoder's pre-training saves its
 own state every few seconds (``encoder_checkpoint.pt``) and resumes from it the same way. A
 finished folder is returned as is.
 
@@ -41,13 +45,14 @@ weights, from a ``torch.Generator`` seeded from its stream.
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import shutil
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -55,7 +60,12 @@ import numpy as np
 import torch
 
 from spinback._util import manifest
-from spinback._util.io import atomic_write_text, check_output_folder, remove_stale_temporaries
+from spinback._util.io import (
+    atomic_write_bytes,
+    atomic_write_text,
+    check_output_folder,
+    remove_stale_temporaries,
+)
 from spinback._util.lock import folder_lock
 from spinback._util.seeds import SeedStream, seed_sequence
 from spinback.control.policies import flag_unusable
@@ -76,6 +86,7 @@ from spinback.learning.nets import build, count_parameters, torch_threads
 from spinback.learning.policy import (
     ENCODER_FILE,
     POLICY_FILE,
+    Encoded,
     SpinMap,
     deploy,
     encode_observations,
@@ -87,7 +98,16 @@ from spinback.learning.policy import (
 from spinback.learning.prior import physics_prior
 from spinback.physics import BallParams
 
-__all__ = ["LOG_COLUMNS", "Progress", "TrainResult", "task_config", "train"]
+__all__ = [
+    "ENCODER_NEUTRAL_FIELDS",
+    "EPISODE_CHUNK",
+    "LOG_COLUMNS",
+    "EpisodeStore",
+    "Progress",
+    "TrainResult",
+    "task_config",
+    "train",
+]
 
 _STREAMS = (
     "encoder_data",
@@ -98,9 +118,19 @@ _STREAMS = (
     "exploration",
     "replay",
 )
-_CHECKPOINT_FORMAT = 1
+#: 2: the episodes' balls are drawn in chunks (:data:`EPISODE_CHUNK`), so the checkpoint holds
+#: no episodes generator (format 1: one generator, a batch at a time).
+_CHECKPOINT_FORMAT = 2
+#: Episodes whose balls are drawn in one ``sample_tasks`` call (rounded down to whole batches):
+#: the serve generator's rounds then run on 5,000 balls at once instead of 500. Measured on
+#: the 2-core machine: 0.6 s for 5,000 serves in one call, 2.0-2.3 s in ten calls of 500.
+EPISODE_CHUNK = 5_000
 _CHECKPOINT = "checkpoint.pt"
 _ENCODER_CHECKPOINT = "encoder_checkpoint.pt"
+#: TrainConfig fields that the encoder's pre-training never reads (the agent's deploy planner,
+#: its actor's prior and reach): two runs that differ only in these pre-train the same encoder,
+#: bit for bit (tested), so one may take the other's (``train(..., encoder_from=)``).
+ENCODER_NEUTRAL_FIELDS = frozenset({"planner", "actor_prior_weight", "residual_floor"})
 #: Files whose presence means that a run has made progress (it is no longer only settings).
 _PROGRESS_FILES = (ENCODER_FILE, _ENCODER_CHECKPOINT, _CHECKPOINT, POLICY_FILE, "result.json")
 
@@ -229,6 +259,34 @@ def _prepare(out_dir: Path, config: TrainConfig, params: BallParams) -> None:
 # ----------------------------------------------------------------------------------------------
 # Encoder
 # ----------------------------------------------------------------------------------------------
+
+
+def _take_encoder(source: Path, out_dir: Path, config: TrainConfig, params: BallParams) -> None:
+    """Copy ``source``'s pre-trained encoder into ``out_dir`` (unless it has one), after
+    checking that ``source`` would have pre-trained the same one (``train``'s encoder_from)."""
+    files = (ENCODER_FILE, "encoder.json")
+    if all((out_dir / name).exists() for name in files):
+        return
+    missing = [
+        name for name in (*files, "config.json", "params.json") if not (source / name).exists()
+    ]
+    if missing:
+        raise ValueError(
+            f"{source} holds no finished encoder pre-training (no {', '.join(missing)})"
+        )
+    theirs = TrainConfig.load(source / "config.json").to_dict()
+    differ = sorted(k for k, v in config.to_dict().items() if theirs[k] != v)
+    foreign = [k for k in differ if k not in ENCODER_NEUTRAL_FIELDS]
+    if foreign:
+        raise ValueError(
+            f"{source} pre-trained its encoder under another config (differs in: "
+            f"{', '.join(foreign)}); only {', '.join(sorted(ENCODER_NEUTRAL_FIELDS))} may differ"
+        )
+    if BallParams.load(source / "params.json") != params:
+        raise ValueError(f"{source} pre-trained its encoder under other ball parameters")
+    for name in files:
+        atomic_write_bytes(out_dir / name, (source / name).read_bytes())
+    (out_dir / _ENCODER_CHECKPOINT).unlink(missing_ok=True)  # a pre-training it no longer needs
 
 
 def _encoder(
@@ -407,6 +465,125 @@ def _open_tensorboard(out_dir: Path) -> Any:
     return SummaryWriter(log_dir=str(out_dir / "tb"))  # pragma: no cover - not installed here
 
 
+class EpisodeStore:
+    """The agent's episodes of one run (each batch's balls and their encodings), kept in
+    memory for a next run on the same episodes.
+
+    The balls do not depend on the agent, and a run whose config differs from another's only
+    in :data:`ENCODER_NEUTRAL_FIELDS`, with the same params and encoder, draws and encodes the
+    very same ones: it reads them here instead (``train(..., episodes=store)``; the study's
+    paper-set-up learner after spinback's). A run of other episodes empties it first. It holds
+    every batch of its run: about 0.5 MB per 500 episodes of the paper's window.
+    """
+
+    def __init__(self) -> None:
+        self._key: tuple[str, str, str] | None = None
+        self._batches: dict[tuple[int, int], tuple[TaskBatch, Encoded]] = {}
+
+    def use(self, key: tuple[str, str, str]) -> None:
+        """Serve the run identified by ``key`` (its episodes' config, params, encoder)."""
+        if key != self._key:
+            self._key, self._batches = key, {}
+
+    def get(self, start: int, n: int) -> tuple[TaskBatch, Encoded] | None:
+        """The batch of episodes start … start + n − 1, if it is kept."""
+        return self._batches.get((start, n))
+
+    def put(self, start: int, n: int, batch: tuple[TaskBatch, Encoded]) -> None:
+        """Keep a batch."""
+        self._batches[(start, n)] = batch
+
+
+def _episodes_key(
+    config: TrainConfig, params: BallParams, encoder: TrajectoryEncoder
+) -> tuple[str, str, str]:
+    """What a run's episodes and their encodings depend on: its config but the neutral
+    fields, its params, and its encoder's weights (a digest)."""
+    fields = {k: v for k, v in config.to_dict().items() if k not in ENCODER_NEUTRAL_FIELDS}
+    digest = hashlib.sha256()
+    for name, tensor in encoder.state_dict().items():
+        digest.update(name.encode())
+        digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    return (
+        json.dumps(fields, sort_keys=True),
+        json.dumps(params.to_dict(), sort_keys=True),
+        digest.hexdigest(),
+    )
+
+
+class _EpisodeChunks:
+    """The agent's episodes, their balls drawn :data:`EPISODE_CHUNK` at a time, each chunk from
+    its own generator (child ``c`` of the episodes stream), so episode k's ball is the same
+    however the run was interrupted and resumed; each batch encoded as it is asked for (or
+    read from an :class:`EpisodeStore` that holds it)."""
+
+    def __init__(
+        self,
+        config: TrainConfig,
+        task: TaskConfig,
+        params: BallParams,
+        stream: np.random.SeedSequence,
+        encoder: TrajectoryEncoder,
+        store: EpisodeStore | None = None,
+    ) -> None:
+        self.config, self.task, self.params, self.stream = config, task, params, stream
+        self.encoder, self.store = encoder, store
+        self.size = config.episodes_per_batch * max(1, EPISODE_CHUNK // config.episodes_per_batch)
+        self.index = -1
+        self.tasks: TaskBatch | None = None
+        if store is not None:
+            store.use(_episodes_key(config, params, encoder))
+
+    def batch(self, start: int, n: int) -> tuple[TaskBatch, Encoded]:
+        """Episodes start … start + n − 1 (within one chunk) and their encodings."""
+        kept = self.store.get(start, n) if self.store is not None else None
+        if kept is not None:
+            return kept
+        tasks = self._tasks(start, n)
+        _pin_threads(self.config)
+        encoded = encode_observations(
+            self.encoder,
+            tasks.positions,
+            self.task.obs_interval,
+            tasks.serves.y_hit,
+            params=self.params,
+            fit=fit_config(self.config) if self.config.encoder == "physics" else None,
+            times=tasks.times,
+        )
+        if self.store is not None:
+            self.store.put(start, n, (tasks, encoded))
+        return tasks, encoded
+
+    def _tasks(self, start: int, n: int) -> TaskBatch:
+        chunk, offset = divmod(start, self.size)
+        if chunk != self.index or self.tasks is None:
+            first = chunk * self.size
+            count = min(self.size, self.config.episodes - first)
+            seq = np.random.SeedSequence(
+                self.stream.entropy, spawn_key=(*self.stream.spawn_key, chunk)
+            )
+            self.tasks = sample_tasks(count, self.task, np.random.default_rng(seq), self.params)
+            self.index = chunk
+        assert self.tasks is not None
+        return _trim_padding(self.tasks.select(np.arange(offset, offset + n)))
+
+
+def _trim_padding(tasks: TaskBatch) -> TaskBatch:
+    """``tasks`` without the frames past the longest streaming window among them (the padding,
+    whose times are NaN); a fixed window is returned as is."""
+    if tasks.times is None:
+        return tasks
+    stamped = np.isfinite(tasks.times).any(axis=0)
+    k = int(np.flatnonzero(stamped)[-1]) + 1 if stamped.any() else tasks.times.shape[1]
+    if k == tasks.times.shape[1]:
+        return tasks
+    return replace(
+        tasks,
+        positions=tasks.positions[:, :k],
+        times=None if tasks.times is None else tasks.times[:, :k],
+    )
+
+
 def _play_batch(
     n: int,
     *,
@@ -416,21 +593,11 @@ def _play_batch(
     encoder: TrajectoryEncoder,
     agent: Agent,
     state: _Progress,
-    rng_episodes: np.random.Generator,
+    batch: tuple[TaskBatch, Encoded],
     rng_explore: np.random.Generator,
 ) -> tuple[torch.Tensor, np.ndarray, np.ndarray, np.ndarray]:
-    """Simulate n episodes: sample, encode, explore, deploy, play."""
-    tasks: TaskBatch = sample_tasks(n, task, rng_episodes, params)
-    _pin_threads(config)
-    encoded = encode_observations(
-        encoder,
-        tasks.positions,
-        task.obs_interval,
-        tasks.serves.y_hit,
-        params=params,
-        fit=fit_config(config) if config.encoder == "physics" else None,
-        times=tasks.times,
-    )
+    """Simulate the n episodes of ``batch`` (their balls, encoded): explore, deploy, play."""
+    tasks, encoded = batch
     actions = agent.explore(
         encoded.states,
         _noise(config, state.episodes),
@@ -456,6 +623,8 @@ def train(
     *,
     params: BallParams | None = None,
     progress: Progress | None = None,
+    encoder_from: str | Path | None = None,
+    episodes: EpisodeStore | None = None,
 ) -> TrainResult:
     """Pre-train the encoder, then train the agent; resumable (module docstring).
 
@@ -464,6 +633,14 @@ def train(
         out_dir: the run folder (created; an existing one must hold the same config).
         params: ball parameters of the simulation (Table 1 by default; saved as params.json).
         progress: called after encoder steps and after each batch of episodes.
+        encoder_from: a run folder whose pre-trained encoder this run takes instead of
+            pre-training its own (copied into ``out_dir``, and the same bit for bit as the one
+            it would have trained): its config may differ from ``config`` only in
+            :data:`ENCODER_NEUTRAL_FIELDS`, and its params must be ``params``. Unused when
+            ``out_dir`` already holds its encoder.
+        episodes: a store of episodes: a run of the same episodes (:class:`EpisodeStore`)
+            reads its balls and encodings there, bit for bit those it would draw and encode,
+            and leaves its own for the next one.
 
     Returns:
         The run's :class:`TrainResult`.
@@ -479,7 +656,7 @@ def train(
     with folder_lock(out_dir), torch_threads(config.torch_threads):
         remove_stale_temporaries(out_dir)
         try:
-            return _train(config, out_dir, params or BallParams(), progress)
+            return _train(config, out_dir, params or BallParams(), progress, encoder_from, episodes)
         except Exception:
             if created and not _has_progress(out_dir):
                 shutil.rmtree(out_dir, ignore_errors=True)  # nothing worth keeping
@@ -487,7 +664,12 @@ def train(
 
 
 def _train(
-    config: TrainConfig, out_dir: Path, params: BallParams, progress: Progress | None
+    config: TrainConfig,
+    out_dir: Path,
+    params: BallParams,
+    progress: Progress | None,
+    encoder_from: str | Path | None,
+    store: EpisodeStore | None,
 ) -> TrainResult:
     _prepare(out_dir, config, params)
     result_path = out_dir / "result.json"
@@ -497,6 +679,8 @@ def _train(
         return TrainResult(**{**saved, "run_dir": out_dir})
 
     t0 = time.perf_counter()
+    if encoder_from is not None:
+        _take_encoder(Path(encoder_from), out_dir, config, params)
     streams = _streams(config.seed)
     task = task_config(config)
     encoder, encoder_info = _encoder(config, task, params, streams, out_dir, progress)
@@ -504,14 +688,18 @@ def _train(
 
     agent = Agent(encoder.state_size, config, _torch_generator(streams["agent_init"]))
     buffer = ReplayBuffer(config.buffer_size, encoder.state_size)
-    rngs = {k: np.random.default_rng(streams[k]) for k in ("episodes", "exploration", "replay")}
+    rngs = {k: np.random.default_rng(streams[k]) for k in ("exploration", "replay")}
+    episodes = _EpisodeChunks(config, task, params, streams["episodes"], encoder, store)
     state = _Progress(0, np.zeros(0), np.zeros(0, dtype=bool), [])
     ckpt_path, log_path = out_dir / _CHECKPOINT, out_dir / "log.csv"
     if ckpt_path.exists():
         ckpt = load_state(ckpt_path)
         if not isinstance(ckpt, dict) or ckpt.get("format") != _CHECKPOINT_FORMAT:
             found = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
-            raise ValueError(f"{ckpt_path} has an unknown format {found!r}")
+            raise ValueError(
+                f"{ckpt_path} has an unknown format {found!r} (this spinback writes format "
+                f"{_CHECKPOINT_FORMAT}); remove it to restart the agent's training"
+            )
         try:
             agent.load_state_dict(ckpt["agent"])
             buffer.load_state_dict(ckpt["buffer"])
@@ -557,7 +745,7 @@ def _train(
             encoder=encoder,
             agent=agent,
             state=state,
-            rng_episodes=rngs["episodes"],
+            batch=episodes.batch(state.episodes, n),
             rng_explore=rngs["exploration"],
         )
         buffer.add(states, actions, rewards)
