@@ -84,6 +84,9 @@ def test_the_paper_setup_table_sits_beside_the_papers_eta() -> None:
             "planners": {"drl": "parabolic", "fit": "parabolic"},
             "solvers": {"drl": "minnorm", "fit": "minnorm"},
             "drl_train_planner": "parabolic",
+            "drl_encoder": "physics",
+            "drl_actor_prior_weight": 0.0,
+            "drl_residual_floor": 100.0,
         },
     }
     run = {"command": "x", "seed": 0, "seeds": [0, 1], "setups": setups}
@@ -98,5 +101,6 @@ def test_the_paper_setup_table_sits_beside_the_papers_eta() -> None:
         "drl and fit plan with the parabolic planner; its DRL policy is trained with "
         'planner = "parabolic"' in section
     )
+    assert "reaching at least 100 rad/s per axis and a prior weight β = 0" in section
     assert "### Paired tests, the paper's set-up" in section and "fit returns more balls" in section
     assert "## Over the seeds: mean ± 95 % confidence interval" in text

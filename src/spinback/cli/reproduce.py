@@ -77,6 +77,14 @@ def main(
             "policy trained in it (twice the training time).",
         ),
     ] = True,
+    paper_setup_encoder: Annotated[
+        str,
+        typer.Option(
+            "--paper-setup-encoder",
+            help="The paper's set-up's DRL learner: physics (spinback's, trained through the "
+            "parabolic plan) or paper (the paper's own learner, about 3x the training time).",
+        ),
+    ] = "physics",
     params: ParamsOption = None,
     train_config: Annotated[
         Path | None,
@@ -125,6 +133,7 @@ def main(
             seed=seed,
             seeds=_seed_list(seed, seeds, n_seeds),
             paper_setup=paper_setup,
+            paper_setup_encoder=paper_setup_encoder,
             with_sb3=with_sb3,
             train_overrides=overrides,
             stream_lead=lead if streaming else None,

@@ -359,6 +359,12 @@ def _setup_paragraph(setups: Mapping[str, Any]) -> str:
         solvers = sorted(set(info["solvers"].values()))
         encoder = info.get("drl_encoder")
         encoder_text = f" and the {_ENCODER_MEANING.get(encoder, encoder)}" if encoder else ""
+        floor = info.get("drl_residual_floor")
+        if floor:  # the physics learner's settings for a plan that is not the world's flight
+            encoder_text += (
+                f", here with a correction reaching at least {floor:g} rad/s per axis and a "
+                f"prior weight β = {info.get('drl_actor_prior_weight', 0.0):g}"
+            )
         parts.append(
             f"In {title}, {plans}; its DRL policy is trained with planner = "
             f'"{info["drl_train_planner"]}"{encoder_text}, and every racket is solved by the '

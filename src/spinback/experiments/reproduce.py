@@ -5,7 +5,8 @@ seeded test balls with ``drl``, ``traditional`` (constant spin, the paper's base
 and ``oracle``: spinback's set-up, where every policy but ``traditional`` plans with the
 aerodynamic model. With ``paper_setup``, the same balls again in the paper's set-up: every
 policy deploys through the paper's racket-motion module (the parabolic plan), and a second DRL
-policy is trained in it (:func:`paper_setup_train_config`).
+policy is trained in it (:func:`paper_setup_train_config`): spinback's learner, which takes
+the first one's pre-trained encoder, or with ``paper_setup_encoder="paper"`` the paper's own.
 
 The run folder holds one folder per seed (``seed-<k>/``), each with, per group, the training
 runs and their evaluations (``groups/<group>/``, the paper's set-up under
@@ -62,9 +63,11 @@ from spinback.physics import BallParams
 
 if TYPE_CHECKING:
     from spinback.learning.config import TrainConfig
+    from spinback.learning.train import EpisodeStore
 
 __all__ = [
     "COMPARISONS",
+    "PAPER_SETUP_PHYSICS",
     "PAPER_SETUP_PLANNER",
     "POLICIES",
     "SETUPS",
@@ -99,27 +102,41 @@ Progress = Callable[[str, str, int, int], None]
 _EVALUATION, _STREAM, _LEAD_CURVE = "evaluation.json", "stream.json", "lead_curve.json"
 
 
-def paper_setup_train_config(base: TrainConfig) -> TrainConfig:
-    """The training configuration of the paper's set-up, made from the paper variant's.
+#: What spinback's learner (``encoder="physics"``) changes to deploy through the paper's
+#: module, beside the planner: no prior at the fit's spin (β = 0) and a correction that reaches
+#: at least 100 rad/s per axis. Through a drag-free plan the spin that lands a ball is not the
+#: true one, so the fit's spin and its posterior width are no longer where the answer lies.
+#: Chosen on the tuning seed 100 (docs/learning.md, "Through a drag-free planner").
+PAPER_SETUP_PHYSICS: dict[str, float] = {"actor_prior_weight": 0.0, "residual_floor": 100.0}
 
-    The one place that says what the paper's set-up changes in training: the paper's encoder
-    (``encoder="paper"``: the LSTM over the raw positions) and the deploy function's planner,
-    the paper's drag-free parabola (so the actor's "relative spin" is whatever spin makes that
-    plan land, as in the paper). Everything else (seed, episodes, the network, the solver) is
-    ``base``'s.
+
+def paper_setup_train_config(
+    base: TrainConfig, overrides: Mapping[str, Any] | None = None
+) -> TrainConfig:
+    """The training configuration of the paper's set-up, made from a set-up-free one.
+
+    The one place that says what the paper's set-up changes in training: the deploy function's
+    planner, the paper's drag-free parabola (so the actor's "relative spin" is whatever spin
+    makes that plan land, as in the paper), and for spinback's learner
+    :data:`PAPER_SETUP_PHYSICS`. Everything else (encoder, seed, episodes, the network, the
+    solver) is ``base``'s.
 
     Args:
-        base: the paper variant's training configuration of one group and seed
-            (:meth:`StudyConfig.train_config` with ``encoder="paper"``).
+        base: one group and seed's training configuration
+            (:meth:`StudyConfig.train_config`).
+        overrides: the study's ``train_overrides``: a field of :data:`PAPER_SETUP_PHYSICS`
+            they set keeps their value.
 
     Returns:
-        The same configuration with ``encoder="paper"`` and ``planner="parabolic"``.
+        ``base`` with ``planner="parabolic"`` (and, for ``encoder="physics"``, the settings
+        of :data:`PAPER_SETUP_PHYSICS` that ``overrides`` leaves alone).
     """
     from spinback.learning.config import TrainConfig  # torch is imported only here
 
-    return TrainConfig.from_dict(
-        {**base.to_dict(), "encoder": "paper", "planner": PAPER_SETUP_PLANNER}
-    )
+    settings: dict[str, Any] = {**base.to_dict(), "planner": PAPER_SETUP_PLANNER}
+    if base.encoder == "physics":
+        settings |= {k: v for k, v in PAPER_SETUP_PHYSICS.items() if k not in (overrides or {})}
+    return TrainConfig.from_dict(settings)
 
 
 @dataclass(frozen=True)
@@ -136,6 +153,10 @@ class StudyConfig:
             ``seed`` is ``seeds[0]``.
         paper_setup: also evaluate every policy in the paper's set-up (the parabolic plan)
             and train its DRL policy (:func:`paper_setup_train_config`).
+        paper_setup_encoder: the encoder of the paper's set-up's DRL policy: ``"physics"``
+            (spinback's learner, as in spinback's set-up) or ``"paper"`` (the paper's own
+            learner, ``TrainConfig.paper()``: the faithful reproduction, about three times
+            the training time).
         with_sb3: also train Stable-Baselines3's TD3 on the racket action with the same
             budget of episodes and score it as ``sb3-td3`` on the same test balls (spinback's
             set-up; :mod:`spinback.experiments.sb3_baseline`, the ``[baselines]`` extra).
@@ -162,6 +183,7 @@ class StudyConfig:
     lead_curve_episodes: int | None = None
     seeds: tuple[int, ...] = ()
     paper_setup: bool = True
+    paper_setup_encoder: str = "physics"
     with_sb3: bool = False
 
     def __post_init__(self) -> None:
@@ -186,6 +208,11 @@ class StudyConfig:
         if not isinstance(self.paper_setup, bool):
             raise ValueError(
                 f"StudyConfig.paper_setup must be true or false, got {self.paper_setup!r}"
+            )
+        if self.paper_setup_encoder not in ("physics", "paper"):
+            raise ValueError(
+                "StudyConfig.paper_setup_encoder must be 'physics' or 'paper', got "
+                f"{self.paper_setup_encoder!r}"
             )
         fixed = sorted({"group", "episodes", "seed"} & set(self.train_overrides))
         if fixed:
@@ -251,6 +278,12 @@ class StudyConfig:
         )
 
 
+def _paper_train_config(config: StudyConfig, group: str, seed: int | None = None) -> TrainConfig:
+    """The paper's set-up's DRL training configuration of one group and seed."""
+    base = config.train_config(group, seed, encoder=config.paper_setup_encoder)
+    return paper_setup_train_config(base, config.train_overrides)
+
+
 def _training_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
     """(episodes, moving reward) from a training run's CSV log, if there is one."""
     path = run_dir / "log.csv"  # written by spinback.learning.train
@@ -294,6 +327,8 @@ def _study_part(
     *,
     planner: str | None = None,
     reuse: Mapping[str, tuple[dict[str, Any], EpisodeErrors]] | None = None,
+    encoder_from: Path | None = None,
+    episodes: EpisodeStore | None = None,
 ) -> _Part:
     """Train and evaluate one group of one seed in one set-up (or load it when it is done).
 
@@ -310,6 +345,10 @@ def _study_part(
             policy plans with its training configuration's.
         reuse: results and errors of policies whose evaluation is the same as in another
             set-up (not evaluated again).
+        encoder_from: a training run whose pre-trained encoder the DRL policy takes
+            (``train``'s ``encoder_from``), or None to pre-train its own.
+        episodes: the store of training episodes the group's trainings share (``train``'s
+            ``episodes``).
     """
     from spinback.learning.train import train  # torch is imported only here
 
@@ -329,7 +368,14 @@ def _study_part(
         if progress and phase == "agent":
             progress("train", label, done_steps, total)
 
-    train(train_config, run_dir, params=params, progress=on_train)
+    train(
+        train_config,
+        run_dir,
+        params=params,
+        progress=on_train,
+        encoder_from=encoder_from,
+        episodes=episodes,
+    )
     training_time = time.perf_counter() - t0
     results, errors, planners = [], {}, {}
     for i, name in enumerate(POLICIES):
@@ -367,12 +413,29 @@ def _study_group(
     params: BallParams,
     progress: Progress | None,
 ) -> dict[str, _Part]:
-    """Both set-ups of one group and seed: set-up name → its part."""
+    """Both set-ups of one group and seed: set-up name → its part.
+
+    The paper's set-up's learner, when it is spinback's, trains on the very episodes of
+    spinback's set-up's learner: it takes that run's pre-trained encoder and reads its
+    episodes' balls and encodings from memory instead of drawing and encoding them again
+    (the same numbers, tested).
+    """
+    from spinback.learning.train import ENCODER_NEUTRAL_FIELDS, EpisodeStore  # torch: here
+
     group_dir = seed_dir / "groups" / group
     base = config.train_config(group, seed)
+    store = EpisodeStore() if config.paper_setup else None
     parts = {
         "spinback": _study_part(
-            group_dir, group, seed, base, config, params, progress, _label(group, seed, config)
+            group_dir,
+            group,
+            seed,
+            base,
+            config,
+            params,
+            progress,
+            _label(group, seed, config),
+            episodes=store,
         )
     }
     if config.with_sb3:
@@ -381,6 +444,10 @@ def _study_group(
         )
     if config.paper_setup:
         ours = parts["spinback"]
+        paper_config = _paper_train_config(config, group, seed)
+        differ = {k for k, v in paper_config.to_dict().items() if base.to_dict()[k] != v}
+        # Spinback's learner in the paper's set-up pre-trains the same encoder: take it.
+        shared = differ <= ENCODER_NEUTRAL_FIELDS
         # The traditional policy already deploys through the paper's module: same balls,
         # same plan, so its evaluation is the same one.
         reuse = {
@@ -392,13 +459,15 @@ def _study_group(
             group_dir / "paper",
             group,
             seed,
-            paper_setup_train_config(config.train_config(group, seed, encoder="paper")),
+            paper_config,
             config,
             params,
             progress,
             _label(group, seed, config, "paper"),
             planner=PAPER_SETUP_PLANNER,
             reuse=reuse,
+            encoder_from=group_dir / "train" if shared else None,
+            episodes=store if shared else None,
         )
     return parts
 
@@ -569,7 +638,7 @@ def _setups(
     first = parts[config.seed][config.groups[0]]
     default_solver = inspect.signature(plan_stroke).parameters["solver"].default
     base = config.train_config(config.groups[0])
-    paper = paper_setup_train_config(config.train_config(config.groups[0], encoder="paper"))
+    paper = _paper_train_config(config, config.groups[0])
     out: dict[str, Any] = {}
     for setup, train_config in (("spinback", base), ("paper", paper)):
         if setup not in first:
@@ -582,6 +651,9 @@ def _setups(
             "drl_train_planner": train_config.planner,
             "drl_encoder": train_config.encoder,
         }
+        if train_config.encoder == "physics":
+            out[setup]["drl_actor_prior_weight"] = train_config.actor_prior_weight
+            out[setup]["drl_residual_floor"] = train_config.residual_floor
     return out
 
 
