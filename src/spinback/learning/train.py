@@ -473,7 +473,8 @@ class EpisodeStore:
     in :data:`ENCODER_NEUTRAL_FIELDS`, with the same params and encoder, draws and encodes the
     very same ones: it reads them here instead (``train(..., episodes=store)``; the study's
     paper-set-up learner after spinback's). A run of other episodes empties it first. It holds
-    every batch of its run: about 0.5 MB per 500 episodes of the paper's window.
+    every batch of its run: about 0.9 MB per 500 episodes of the paper's window (measured:
+    0.36 MB of balls, 0.50 MB of encodings), 90 MB for 50,000.
     """
 
     def __init__(self) -> None:
@@ -580,23 +581,20 @@ def _trim_padding(tasks: TaskBatch) -> TaskBatch:
     return replace(
         tasks,
         positions=tasks.positions[:, :k],
-        times=None if tasks.times is None else tasks.times[:, :k],
+        times=tasks.times[:, :k],
     )
 
 
 def _play_batch(
-    n: int,
     *,
     config: TrainConfig,
-    task: TaskConfig,
     params: BallParams,
-    encoder: TrajectoryEncoder,
     agent: Agent,
     state: _Progress,
     batch: tuple[TaskBatch, Encoded],
     rng_explore: np.random.Generator,
 ) -> tuple[torch.Tensor, np.ndarray, np.ndarray, np.ndarray]:
-    """Simulate the n episodes of ``batch`` (their balls, encoded): explore, deploy, play."""
+    """Simulate the episodes of ``batch`` (their balls, encoded): explore, deploy, play."""
     tasks, encoded = batch
     actions = agent.explore(
         encoded.states,
@@ -738,11 +736,8 @@ def _train(
     while state.episodes < config.episodes:
         n = min(config.episodes_per_batch, config.episodes - state.episodes)
         states, actions, rewards, success = _play_batch(
-            n,
             config=config,
-            task=task,
             params=params,
-            encoder=encoder,
             agent=agent,
             state=state,
             batch=episodes.batch(state.episodes, n),
