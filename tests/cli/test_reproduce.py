@@ -215,6 +215,13 @@ def test_other_settings_on_the_same_folder_are_refused(study) -> None:
     assert res.exit_code != 0 and "other settings" in res.output
 
 
+def test_a_bad_paper_setup_encoder_is_refused_by_name(tmp_path) -> None:
+    args = ["reproduce", "--out", str(tmp_path / "run"), "--paper-setup-encoder", "lstm"]
+    res = CliRunner().invoke(app, args, env={"COLUMNS": "300"})
+    assert res.exit_code == 2 and "paper_setup_encoder must be 'physics' or 'paper'" in res.output
+    assert "'lstm'" in res.output and not (tmp_path / "run").exists()
+
+
 def test_the_paired_sentences_are_the_paired_tests(study) -> None:
     """Each paired test's p-values are in the report, in the line of its group."""
     run_dir, _ = study
