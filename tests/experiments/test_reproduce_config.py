@@ -9,6 +9,7 @@ from spinback.experiments.reproduce import (
     PAPER_SETUP_PLANNER,
     StudyConfig,
     _paper_train_config,
+    _shares_episodes,
     paper_setup_train_config,
 )
 from spinback.learning.config import TrainConfig
@@ -46,3 +47,12 @@ def test_the_studys_overrides_win_over_the_papers_setup_settings() -> None:
 def test_a_bad_paper_setup_encoder_is_named(encoder) -> None:
     with pytest.raises(ValueError, match=f"paper_setup_encoder.*{encoder!r}"):
         StudyConfig(paper_setup_encoder=encoder)
+
+
+def test_only_spinbacks_learner_shares_the_first_runs_encoder_and_episodes() -> None:
+    for encoder, shares in (("physics", True), ("paper", False)):
+        study = StudyConfig(groups=("300-2-2-5",), paper_setup_encoder=encoder)
+        base = study.train_config("300-2-2-5", 1)
+        assert _shares_episodes(base, _paper_train_config(study, "300-2-2-5", 1)) is shares
+    other_seed = _paper_train_config(StudyConfig(groups=("300-2-2-5",)), "300-2-2-5", 2)
+    assert not _shares_episodes(base, other_seed)

@@ -284,6 +284,16 @@ def _paper_train_config(config: StudyConfig, group: str, seed: int | None = None
     return paper_setup_train_config(base, config.train_overrides)
 
 
+def _shares_episodes(base: TrainConfig, paper: TrainConfig) -> bool:
+    """Whether the paper's set-up's learner pre-trains the same encoder and draws the same
+    episodes as spinback's set-up's (so it may take them): spinback's learner does, the
+    paper's own does not."""
+    from spinback.learning.train import ENCODER_NEUTRAL_FIELDS  # torch is imported only here
+
+    a, b = base.to_dict(), paper.to_dict()
+    return {k for k in a if a[k] != b[k]} <= ENCODER_NEUTRAL_FIELDS
+
+
 def _training_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
     """(episodes, moving reward) from a training run's CSV log, if there is one."""
     path = run_dir / "log.csv"  # written by spinback.learning.train
@@ -420,11 +430,13 @@ def _study_group(
     episodes' balls and encodings from memory instead of drawing and encoding them again
     (the same numbers, tested).
     """
-    from spinback.learning.train import ENCODER_NEUTRAL_FIELDS, EpisodeStore  # torch: here
+    from spinback.learning.train import EpisodeStore  # torch is imported only here
 
     group_dir = seed_dir / "groups" / group
     base = config.train_config(group, seed)
-    store = EpisodeStore() if config.paper_setup else None
+    paper_config = _paper_train_config(config, group, seed) if config.paper_setup else None
+    shared = paper_config is not None and _shares_episodes(base, paper_config)
+    store = EpisodeStore() if shared else None
     parts = {
         "spinback": _study_part(
             group_dir,
@@ -442,12 +454,8 @@ def _study_group(
         parts["spinback"] = _with_sb3(
             parts["spinback"], group_dir / "sb3", group, seed, config, params
         )
-    if config.paper_setup:
+    if paper_config is not None:
         ours = parts["spinback"]
-        paper_config = _paper_train_config(config, group, seed)
-        differ = {k for k, v in paper_config.to_dict().items() if base.to_dict()[k] != v}
-        # Spinback's learner in the paper's set-up pre-trains the same encoder: take it.
-        shared = differ <= ENCODER_NEUTRAL_FIELDS
         # The traditional policy already deploys through the paper's module: same balls,
         # same plan, so its evaluation is the same one.
         reuse = {
@@ -467,7 +475,7 @@ def _study_group(
             planner=PAPER_SETUP_PLANNER,
             reuse=reuse,
             encoder_from=group_dir / "train" if shared else None,
-            episodes=store if shared else None,
+            episodes=store,
         )
     return parts
 
