@@ -325,9 +325,15 @@ def integrate_reference(
     return p, v
 
 
+_SQRT3 = math.sqrt(3.0)
+
+
 def _check_step(p: FloatArray, v: FloatArray, w: FloatArray, params: BallParams, dt: float) -> None:
     """Raise PhysicsError for the first ball whose Magnus rotation per step, k_m‖ω‖·dt,
     exceeds :data:`MAX_ROTATION_STEP` (RK4 would grow its speed step after step)."""
+    # A bound first: ‖ω‖ ≤ √3 max|ωᵢ|, so most calls need no norms.
+    if params.k_m * _SQRT3 * float(np.abs(w).max(initial=0.0)) * dt <= MAX_ROTATION_STEP:
+        return
     with np.errstate(over="ignore", invalid="ignore"):
         angle = params.k_m * np.linalg.norm(w, axis=1) * dt
     bad = np.flatnonzero(~(angle <= MAX_ROTATION_STEP))
@@ -347,7 +353,6 @@ def _check_step(p: FloatArray, v: FloatArray, w: FloatArray, params: BallParams,
 
 #: The ITTF table, the default of every flight.
 _DEFAULT_TABLE = Table()
-_SQRT3 = math.sqrt(3.0)
 
 
 def _start_vectors(
@@ -434,9 +439,7 @@ def fly(
     if y_stop is not None and not math.isfinite(y_stop):
         raise ValueError(f"y_stop must be finite, got {y_stop!r}")
     n = pa.shape[0]
-    # A bound first: ‖ω‖ ≤ √3 max|ωᵢ|, so most calls need no norms.
-    if not params.k_m * _SQRT3 * float(np.abs(wa).max(initial=0.0)) * dt <= MAX_ROTATION_STEP:
-        _check_step(pa, va, wa, params, dt)
+    _check_step(pa, va, wa, params, dt)
     state = np.ascontiguousarray(np.concatenate([pa, va, wa], axis=1))
     # No stop plane: put it out of the world so that it is never crossed.
     ys = float(y_stop) if y_stop is not None else 1e9 * y_direction
