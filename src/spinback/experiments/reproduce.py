@@ -59,6 +59,7 @@ from spinback.experiments.run_info import (
     software_versions,
 )
 from spinback.experiments.stats import compare, mean_ci
+from spinback.learning.config import ENCODERS
 from spinback.physics import BallParams
 
 if TYPE_CHECKING:
@@ -209,10 +210,10 @@ class StudyConfig:
             raise ValueError(
                 f"StudyConfig.paper_setup must be true or false, got {self.paper_setup!r}"
             )
-        if self.paper_setup_encoder not in ("physics", "paper"):
+        if self.paper_setup_encoder not in ENCODERS:
             raise ValueError(
-                "StudyConfig.paper_setup_encoder must be 'physics' or 'paper', got "
-                f"{self.paper_setup_encoder!r}"
+                "StudyConfig.paper_setup_encoder must be "
+                f"{' or '.join(map(repr, ENCODERS))}, got {self.paper_setup_encoder!r}"
             )
         fixed = sorted({"group", "episodes", "seed"} & set(self.train_overrides))
         if fixed:
@@ -288,10 +289,9 @@ def _shares_episodes(base: TrainConfig, paper: TrainConfig) -> bool:
     """Whether the paper's set-up's learner pre-trains the same encoder and draws the same
     episodes as spinback's set-up's (so it may take them): spinback's learner does, the
     paper's own does not."""
-    from spinback.learning.train import ENCODER_NEUTRAL_FIELDS  # torch is imported only here
+    from spinback.learning.train import encoder_differences  # torch is imported only here
 
-    a, b = base.to_dict(), paper.to_dict()
-    return {k for k in a if a[k] != b[k]} <= ENCODER_NEUTRAL_FIELDS
+    return not encoder_differences(base, paper)
 
 
 def _training_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:

@@ -340,6 +340,11 @@ class TrainConfig:
             for f in dataclasses.fields(self)
         }
 
+    def differences(self, other: TrainConfig) -> list[str]:
+        """The names of the fields whose values differ from ``other``'s, in field order."""
+        mine, theirs = self.to_dict(), other.to_dict()
+        return [k for k in mine if mine[k] != theirs[k]]
+
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
         """Build from a dict, rejecting unknown keys; missing keys keep their defaults."""

@@ -105,6 +105,7 @@ __all__ = [
     "EpisodeStore",
     "Progress",
     "TrainResult",
+    "encoder_differences",
     "task_config",
     "train",
 ]
@@ -243,10 +244,10 @@ def _prepare(out_dir: Path, config: TrainConfig, params: BallParams) -> None:
     if cfg_path.exists():
         saved = TrainConfig.load(cfg_path)
         if saved != config:
-            diff = [k for k, v in config.to_dict().items() if saved.to_dict()[k] != v]
             raise ValueError(
                 f"{out_dir} holds a run with a different config (differs in: "
-                f"{', '.join(diff)}); choose another output folder or the same options"
+                f"{', '.join(config.differences(saved))}); choose another output folder or "
+                "the same options"
             )
         if par_path.exists() and BallParams.load(par_path) != params:
             raise ValueError(f"{out_dir} holds a run with different ball parameters")
@@ -259,6 +260,12 @@ def _prepare(out_dir: Path, config: TrainConfig, params: BallParams) -> None:
 # ----------------------------------------------------------------------------------------------
 # Encoder
 # ----------------------------------------------------------------------------------------------
+
+
+def encoder_differences(a: TrainConfig, b: TrainConfig) -> list[str]:
+    """The fields, beyond :data:`ENCODER_NEUTRAL_FIELDS`, in which ``a`` and ``b`` differ:
+    none when the two pre-train the same encoder and draw the same episodes."""
+    return [k for k in a.differences(b) if k not in ENCODER_NEUTRAL_FIELDS]
 
 
 def _take_encoder(source: Path, out_dir: Path, config: TrainConfig, params: BallParams) -> None:
@@ -274,9 +281,7 @@ def _take_encoder(source: Path, out_dir: Path, config: TrainConfig, params: Ball
         raise ValueError(
             f"{source} holds no finished encoder pre-training (no {', '.join(missing)})"
         )
-    theirs = TrainConfig.load(source / "config.json").to_dict()
-    differ = sorted(k for k, v in config.to_dict().items() if theirs[k] != v)
-    foreign = [k for k in differ if k not in ENCODER_NEUTRAL_FIELDS]
+    foreign = encoder_differences(config, TrainConfig.load(source / "config.json"))
     if foreign:
         raise ValueError(
             f"{source} pre-trained its encoder under another config (differs in: "
@@ -530,8 +535,7 @@ class _EpisodeChunks:
         self.config, self.task, self.params, self.stream = config, task, params, stream
         self.encoder, self.store = encoder, store
         self.size = config.episodes_per_batch * max(1, EPISODE_CHUNK // config.episodes_per_batch)
-        self.index = -1
-        self.tasks: TaskBatch | None = None
+        self._chunk: tuple[int, TaskBatch] | None = None  # the last chunk drawn
         if store is not None:
             store.use(_episodes_key(config, params, encoder))
 
@@ -557,16 +561,14 @@ class _EpisodeChunks:
 
     def _tasks(self, start: int, n: int) -> TaskBatch:
         chunk, offset = divmod(start, self.size)
-        if chunk != self.index or self.tasks is None:
-            first = chunk * self.size
-            count = min(self.size, self.config.episodes - first)
+        if self._chunk is None or self._chunk[0] != chunk:
+            count = min(self.size, self.config.episodes - chunk * self.size)
             seq = np.random.SeedSequence(
                 self.stream.entropy, spawn_key=(*self.stream.spawn_key, chunk)
             )
-            self.tasks = sample_tasks(count, self.task, np.random.default_rng(seq), self.params)
-            self.index = chunk
-        assert self.tasks is not None
-        return _trim_padding(self.tasks.select(np.arange(offset, offset + n)))
+            rng = np.random.default_rng(seq)
+            self._chunk = (chunk, sample_tasks(count, self.task, rng, self.params))
+        return _trim_padding(self._chunk[1].select(np.arange(offset, offset + n)))
 
 
 def _trim_padding(tasks: TaskBatch) -> TaskBatch:
@@ -574,8 +576,8 @@ def _trim_padding(tasks: TaskBatch) -> TaskBatch:
     whose times are NaN); a fixed window is returned as is."""
     if tasks.times is None:
         return tasks
-    stamped = np.isfinite(tasks.times).any(axis=0)
-    k = int(np.flatnonzero(stamped)[-1]) + 1 if stamped.any() else tasks.times.shape[1]
+    stamped = np.flatnonzero(np.isfinite(tasks.times).any(axis=0))
+    k = int(stamped[-1]) + 1 if stamped.size else tasks.times.shape[1]
     if k == tasks.times.shape[1]:
         return tasks
     return replace(
