@@ -1,4 +1,7 @@
-"""The estimator on streaming windows: through the bounce, ragged lengths, its own uncertainty."""
+"""The estimator on streaming windows: through the bounce, ragged lengths, its own uncertainty.
+
+Every test runs both engines of ``estimate_hit_state`` (batched numpy and compiled per ball);
+the last tests compare the two on the same windows."""
 
 from __future__ import annotations
 
@@ -6,6 +9,7 @@ import numpy as np
 import pytest
 
 from spinback.control import FitConfig, estimate_hit_state
+from spinback.control.estimate import ENGINES
 from spinback.env.episode import TaskConfig, sample_tasks
 from spinback.physics import BallParams
 
@@ -16,7 +20,8 @@ def _tasks(group: str, n: int, seed: int, lead: float = 0.15):
     return sample_tasks(n, TaskConfig(group=group, lead=lead), np.random.default_rng(seed), PARAMS)
 
 
-def test_noise_free_flight_through_the_bounce_is_recovered() -> None:
+@pytest.mark.parametrize("engine", ENGINES)
+def test_noise_free_flight_through_the_bounce_is_recovered(engine: str) -> None:
     """Windows that hold the bounce and frames after it: the hit state to 1e-6."""
     tasks = _tasks("300-0-0-0", 60, 1)
     req = tasks.request()
@@ -25,7 +30,7 @@ def test_noise_free_flight_through_the_bounce_is_recovered() -> None:
     assert seen.sum() > 20
     cfg = FitConfig.for_group(300.0, (0.0, 0.0, 0.0), noise_floor=1e-7)
     hit, fit = estimate_hit_state(
-        req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times
+        req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times, engine=engine
     )
     assert fit.ok.all()
     truth = tasks.hit
@@ -34,30 +39,40 @@ def test_noise_free_flight_through_the_bounce_is_recovered() -> None:
     np.testing.assert_allclose(hit.w[seen], truth.w[seen], atol=1e-4)  # rad/s: 1e-6 relative
 
 
-def test_stamps_on_the_grid_equal_the_padded_grid() -> None:
+@pytest.mark.parametrize("engine", ENGINES)
+def test_stamps_on_the_grid_equal_the_padded_grid(engine: str) -> None:
     """The same frames with stamps, or as NaN-padded rows on the grid: one answer."""
     tasks = _tasks("100-1-1-3", 40, 2)
     req = tasks.request()
     cfg = FitConfig.for_group(100.0, (1.0, 1.0, 3.0))
-    a, _ = estimate_hit_state(req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times)
-    b, _ = estimate_hit_state(req.positions, req.obs_dt, req.y_hit, PARAMS, cfg)
+    a, _ = estimate_hit_state(
+        req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times, engine=engine
+    )
+    b, _ = estimate_hit_state(req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, engine=engine)
     np.testing.assert_allclose(a.p, b.p, atol=1e-9)
     np.testing.assert_allclose(a.w, b.w, atol=1e-6)
     # Shuffled columns with their stamps: still the same balls.
     perm = np.random.default_rng(0).permutation(req.positions.shape[1])
     c, _ = estimate_hit_state(
-        req.positions[:, perm], req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times[:, perm]
+        req.positions[:, perm],
+        req.obs_dt,
+        req.y_hit,
+        PARAMS,
+        cfg,
+        times=req.times[:, perm],
+        engine=engine,
     )
     np.testing.assert_allclose(c.p, a.p, atol=1e-9)
 
 
-def test_reported_uncertainty_matches_the_actual_error() -> None:
+@pytest.mark.parametrize("engine", ENGINES)
+def test_reported_uncertainty_matches_the_actual_error(engine: str) -> None:
     """Over many noisy balls the reported hit std is within ±30 % of the actual error std."""
     tasks = _tasks("100-2-2-5", 300, 3)
     req = tasks.request()
     cfg = FitConfig.for_group(100.0, (2.0, 2.0, 5.0))
     hit, fit = estimate_hit_state(
-        req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times
+        req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times, engine=engine
     )
     ok = fit.ok
     assert ok.mean() > 0.99
@@ -76,22 +91,26 @@ def test_reported_uncertainty_matches_the_actual_error() -> None:
         assert 0.7 <= ratio <= 1.3, (j, ratio)
 
 
-def test_gross_outliers_are_dropped() -> None:
+@pytest.mark.parametrize("engine", ENGINES)
+def test_gross_outliers_are_dropped(engine: str) -> None:
     tasks = _tasks("100-1-1-3", 30, 4)
     req = tasks.request()
     bad = req.positions.copy()
     bad[:, 10] += [0.0, 0.0, 0.25]  # a tracking jump on one frame of every ball
     cfg = FitConfig.for_group(100.0, (1.0, 1.0, 3.0), outlier_sigma=5.0)
     clean, _ = estimate_hit_state(
-        req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times
+        req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times, engine=engine
     )
-    hit, fit = estimate_hit_state(bad, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times)
+    hit, fit = estimate_hit_state(
+        bad, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times, engine=engine
+    )
     np.testing.assert_array_equal(fit.n_valid, np.isfinite(req.times).sum(axis=1) - 1)
     np.testing.assert_allclose(hit.p, clean.p, atol=2e-3)
 
 
 @pytest.mark.parametrize("group", ["100-1-1-3", "300-2-2-5"])
-def test_streaming_beats_the_paper_window(group: str) -> None:
+@pytest.mark.parametrize("engine", ENGINES)
+def test_streaming_beats_the_paper_window(group: str, engine: str) -> None:
     """Watching through the bounce pins the hit point far better than the first 20 frames."""
     stream = _tasks(group, 100, 5)
     paper = sample_tasks(100, TaskConfig(group=group), np.random.default_rng(5), PARAMS)
@@ -101,13 +120,14 @@ def test_streaming_beats_the_paper_window(group: str) -> None:
     for tasks in (stream, paper):
         req = tasks.request()
         hit, _ = estimate_hit_state(
-            req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times
+            req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times, engine=engine
         )
         errs.append(np.median(np.linalg.norm(hit.p - tasks.hit.p, axis=1)))
     assert errs[0] < 0.3 * errs[1], errs
 
 
-def test_a_net_the_camera_saw_the_ball_pass_does_not_stop_the_prediction() -> None:
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_net_the_camera_saw_the_ball_pass_does_not_stop_the_prediction(engine: str) -> None:
     """Among 1,000 streaming windows, some end just past the net (seed 0 holds one whose fit
     grazes the net top): every prediction still reaches the plane, the camera saw the balls
     clear the net."""
@@ -115,7 +135,63 @@ def test_a_net_the_camera_saw_the_ball_pass_does_not_stop_the_prediction() -> No
     req = tasks.request()
     cfg = FitConfig.for_group(100.0, (1.0, 1.0, 3.0))
     hit, fit = estimate_hit_state(
-        req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times
+        req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times, engine=engine
     )
     assert fit.reached.mean() == 1.0
     np.testing.assert_allclose(hit.p[:, 1], req.y_hit)
+
+
+@pytest.mark.parametrize("lead", [0.15, None])
+def test_the_engines_agree(lead: float | None) -> None:
+    """The compiled engine runs the batched algorithm: on noisy windows most balls get the
+    same hit to 1e-6 m, and the others (fits stopped at a minimum where the model is not
+    smooth, across the bounce) differ by far less than the noise moves the estimate; both
+    are as close to the truth; the flags agree."""
+    tasks = _tasks("300-2-2-5", 300, 7, lead=lead)
+    req = tasks.request()
+    cfg = FitConfig.for_group(300.0, (2.0, 2.0, 5.0), outlier_sigma=5.0)
+    runs = [
+        estimate_hit_state(
+            req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times, engine=engine
+        )
+        for engine in ENGINES
+    ]
+    (a, fa), (b, fb) = runs
+    np.testing.assert_array_equal(fa.ok, fb.ok)
+    np.testing.assert_array_equal(fa.enough_points, fb.enough_points)
+    gap = np.linalg.norm(a.p - b.p, axis=1)
+    if lead is None:  # the paper's window, no bounce: every ball, to the fit's tolerance
+        assert np.max(gap) < 1e-6
+    assert np.mean(gap < 1e-6) >= 0.9, np.mean(gap < 1e-6)
+    assert np.quantile(gap, 0.99) < 1e-3
+    # The largest gaps are within two of the hit's own standard deviations (x, z).
+    std = np.linalg.norm(fa.hit_std[:, [1, 3]], axis=1)
+    assert np.all(gap[fa.ok] <= 2.0 * std[fa.ok] + 1e-6)
+    assert np.median(gap) < 1e-8
+    errors = [np.median(np.linalg.norm(h.p - tasks.hit.p, axis=1)) for h in (a, b)]
+    np.testing.assert_allclose(errors[1], errors[0], rtol=0.03)
+    same = gap < 1e-6
+    np.testing.assert_allclose(fb.hit_std[same], fa.hit_std[same], rtol=1e-3, atol=1e-9)
+    np.testing.assert_allclose(fb.covariance[same], fa.covariance[same], rtol=1e-3, atol=1e-12)
+
+
+def test_the_compiled_engine_flags_what_it_cannot_fit() -> None:
+    """Too few frames, dropped frames, a bad engine name: as the batched engine."""
+    tasks = _tasks("100-1-1-3", 6, 8)
+    req = tasks.request()
+    pos, times = req.positions.copy(), req.times.copy()
+    pos[0, 3:] = np.nan  # 3 frames: too few
+    pos[1, ::2] = np.nan  # every other frame dropped
+    cfg = FitConfig.for_group(100.0, (1.0, 1.0, 3.0))
+    (a, fa), (b, fb) = (
+        estimate_hit_state(pos, req.obs_dt, req.y_hit, PARAMS, cfg, times=times, engine=e)
+        for e in ENGINES
+    )
+    assert not fb.enough_points[0] and not fb.ok[0]
+    np.testing.assert_array_equal(fa.ok, fb.ok)
+    np.testing.assert_array_equal(fa.n_valid, fb.n_valid)
+    np.testing.assert_allclose(fb.p0[0], np.nanmean(pos[0], axis=0))
+    np.testing.assert_allclose(b.p[1:], a.p[1:], atol=1e-6)
+    assert np.all(np.isfinite(b.p)) and np.all(np.isfinite(fb.covariance))
+    with pytest.raises(ValueError, match="'fortran'"):
+        estimate_hit_state(pos, req.obs_dt, req.y_hit, PARAMS, cfg, times=times, engine="fortran")

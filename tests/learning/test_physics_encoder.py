@@ -57,7 +57,8 @@ def _untrained_physics_policy(config: TrainConfig) -> DrlPolicy:
 
 
 def test_the_untrained_physics_policy_strokes_exactly_like_the_fit() -> None:
-    """Before any learning the physics actor adds no correction: the policy is the fit."""
+    """Before any learning the physics actor adds no correction: the policy is the fit (with
+    the fit's compiled engine, the learner's)."""
     config = TrainConfig(group="100-1-1-3")
     params = BallParams()
     tasks = sample_tasks(60, TaskConfig(group="100-1-1-3"), np.random.default_rng(5), params)
@@ -65,7 +66,8 @@ def test_the_untrained_physics_policy_strokes_exactly_like_the_fit() -> None:
     policy = dataclasses.replace(_untrained_physics_policy(config), y_hit=request.y_hit)
     drl = policy.decide(request)
     group = parse_group("100-1-1-3")
-    fit = FitPolicy(params, FitConfig.for_window(100.0, group.noise_mm, streaming=False))
+    fit_config_ = FitConfig.for_window(100.0, group.noise_mm, streaming=False)
+    fit = FitPolicy(params, fit_config_, engine="compiled")
     ref = fit.decide(request)
     np.testing.assert_array_equal(drl.command.feasible, ref.command.feasible)
     ok = np.asarray(ref.command.feasible)

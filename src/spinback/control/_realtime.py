@@ -961,7 +961,10 @@ def _outliers(frames, used, span, cf, b):
 def _decide(frames, used, n, theta, cost, jac_ready, lam, robust, cf, c_fit, c_hit, b):
     """The fit of a decision and its hit (see :func:`decide_fit`); ``cost``/``jac_ready`` as
     :func:`_lm` takes them; ``lam``: the damping of its first iteration; ``robust``: apply
-    the outlier rule (its refit starts with fresh damping)."""
+    the outlier rule (its refit starts with fresh damping).
+
+    Returns (usable, converged: the last Levenberg-Marquardt's own test, hit status,
+    covariance ok, Jacobians evaluated)."""
     span = n - 1  # the flights reach the newest frame even if it left the fit: same numbers
     grid = _on_grid(frames, used, span, cf[CF_OBS_DT])
     max_iter = int(cf[CF_MAX_ITER])
@@ -1014,7 +1017,7 @@ def _decide(frames, used, n, theta, cost, jac_ready, lam, robust, cf, c_fit, c_h
         for o in range(10):
             for q in range(10):
                 b.hit_cov[o, q] = 0.0
-    return usable, status, cov_ok, iters
+    return usable, conv, status, cov_ok, iters
 
 
 @_jit
@@ -1030,9 +1033,10 @@ def decide_fit(frames, used, n, theta, robust, cf, c_fit, c_hit, b):
         (usable: converged, or stopped by the iteration budget with a reduced χ² ≤ 4; hit
         status, covariance ok, Jacobians evaluated).
     """
-    return _decide(
+    usable, _, status, cov_ok, iters = _decide(
         frames, used, n, theta, math.nan, False, cf[CF_LAMBDA], robust, cf, c_fit, c_hit, b
     )
+    return usable, status, cov_ok, iters
 
 
 @_jit
@@ -1057,7 +1061,7 @@ def decide_frame(frames, used, n, fitted, theta, state, cf, c_fit, c_hit, cp, c_
         # down with its accepted steps, and a fresh λ would hold back the steps along the
         # poorly determined directions (spin), which then need one iteration more.
         lam = min(state[0], lam)
-    conv, status, cov_ok, _ = _decide(
+    conv, _, status, cov_ok, _ = _decide(
         frames, used, n, theta, cost, fitted, lam, True, cf, c_fit, c_hit, b
     )
     planned = plan and conv and status == _PLANE

@@ -53,6 +53,7 @@ from spinback.control.types import HitState
 from spinback.physics import BallParams, FlightResult, FlightStatus, Table, fly
 
 __all__ = [
+    "ENGINES",
     "RECORDED_TABLE",
     "STREAM_OUTLIER_SIGMA",
     "FitConfig",
@@ -84,6 +85,10 @@ _RAGGED_CHUNK = 256  # balls per chunk when windows differ in length (sorted by 
 #: horizontal placement of a lab's frame cannot move a bounce off the table or into a net.
 RECORDED_TABLE = Table(length=30.0, width=30.0, net_overhang=0.0).without_net()
 
+
+#: The engines of :func:`estimate_hit_state`.
+ENGINES = ("numpy", "compiled")
+_HIT_T_MAX = 2.0  # s: the flight to the hitting plane stops here (fly's default t_max)
 
 #: Robust standard deviations beyond which the streaming fit drops a frame as an outlier (the
 #: setting of ``stream-fit``: a robot's tracker jumps, a second ball).
@@ -1087,11 +1092,18 @@ def estimate_hit_state(
     *,
     table: Table | None = None,
     times: ArrayLike | None = None,
+    engine: str = "numpy",
 ) -> tuple[HitState, FitResult]:
     """Estimate the ball at the hitting plane: fit the observations, fly through the bounce.
 
     The fitted state is flown with the full model (drag, Magnus, table rebound, net) until it
     crosses y = y_hit toward +y; the spin there is the spin after the table bounce.
+
+    Two engines run the same algorithm. ``"numpy"`` advances all balls together (this
+    module's batched Levenberg-Marquardt); ``"compiled"`` fits one ball at a time in compiled
+    code (:mod:`spinback.control._batch_fit`), several times faster on long windows (a
+    streaming window through the bounce: about 1 ms a ball in numpy). They agree to the
+    fit's tolerance, not bit for bit (see that module).
 
     Args:
         positions: (N, K, 3) m, observed positions (see :func:`fit_initial_state`).
@@ -1102,6 +1114,7 @@ def estimate_hit_state(
         table: table geometry (ITTF by default).
         times: (N, K) s, the stamp of each observation (see :func:`fit_initial_state`);
             None for t = k·obs_dt.
+        engine: ``"numpy"`` or ``"compiled"``.
 
     Returns:
         (hit, fit): ``hit`` the estimated :class:`HitState` (t since the first observation;
@@ -1110,12 +1123,16 @@ def estimate_hit_state(
         usable and the predicted flight crosses y = y_hit (``fit.ok`` includes it).
 
     Raises:
-        ValueError: bad positions, obs_dt or y_hit.
+        ValueError: bad positions, obs_dt, y_hit, times or engine.
     """
     if not (isinstance(y_hit, int | float | np.floating) and math.isfinite(y_hit)):
         raise ValueError(f"y_hit must be a finite number of metres, got {y_hit!r}")
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     config = config or FitConfig()
     table = table or Table()
+    if engine == "compiled":
+        return _estimate_compiled(positions, obs_dt, float(y_hit), params, config, table, times)
     fit = fit_initial_state(positions, obs_dt, params, config, table=table, times=times)
     n = len(fit)
     if n == 0:
@@ -1145,6 +1162,117 @@ def estimate_hit_state(
     hit = HitState(t=flight.t, p=flight.p, v=flight.v, w=flight.w)
     hit_cov = _hit_covariance(fit, hit, reached, params, table, dt, float(y_hit))
     return hit, dataclasses.replace(fit, reached=reached, hit_covariance=hit_cov)
+
+
+def _estimate_compiled(
+    positions: ArrayLike,
+    obs_dt: float,
+    y_hit: float,
+    params: BallParams,
+    config: FitConfig,
+    table: Table,
+    times: ArrayLike | None,
+) -> tuple[HitState, FitResult]:
+    """:func:`estimate_hit_state` with ``engine="compiled"``: each ball's valid frames in time
+    order, handed to :func:`spinback.control._batch_fit.fit_batch`."""
+    # Imported here: the compiled module loads numba's cache (~0.1 s), which a command that
+    # never fits should not pay for.
+    from spinback.control import _batch_fit as bf
+    from spinback.control import _realtime as rt
+    from spinback.physics._kernel import flight_constants
+
+    obs = _check_positions(positions)
+    obs_dt = _check_obs_dt(obs_dt)
+    n, k = obs.shape[0], obs.shape[1]
+    valid = np.all(np.isfinite(obs), axis=2)
+    if times is None:
+        stamps = np.broadcast_to(np.arange(k) * obs_dt, (n, k))
+    else:
+        stamps = np.asarray(times, dtype=np.float64)
+        if stamps.shape != (n, k):
+            raise ValueError(f"times must have shape {(n, k)}, got {stamps.shape}")
+        with np.errstate(invalid="ignore"):
+            valid &= np.isfinite(stamps) & (stamps >= 0.0)
+    order = np.argsort(np.where(valid, stamps, np.inf), axis=1, kind="stable")
+    counts = valid.sum(axis=1).astype(np.int64)
+    kept = np.take_along_axis(valid, order, axis=1)
+    frames = np.zeros((n, k, 4))
+    frames[:, :, :3] = np.where(
+        kept[:, :, None], np.take_along_axis(obs, order[:, :, None], 1), 0.0
+    )
+    frames[:, :, 3] = np.where(kept, np.take_along_axis(stamps, order, axis=1), 0.0)
+    dt = obs_dt / config.substeps
+    hit_steps = math.ceil(_HIT_T_MAX / dt - 1e-9)
+    t_last = float(frames[:, :, 3].max(initial=0.0))
+    cf = np.zeros(rt.CF_SIZE)
+    cf[rt.CF_OBS_DT] = obs_dt
+    cf[rt.CF_DT] = dt
+    cf[rt.CF_SUB] = config.substeps
+    cf[rt.CF_SIGMA : rt.CF_SIGMA + 3] = config.position_sigma
+    cf[rt.CF_PRIOR] = 0.0 if config.spin_sigma is None else 1.0 / config.spin_sigma
+    cf[rt.CF_LAMBDA] = config.lambda_init
+    cf[rt.CF_TOL] = config.decrement_tolerance
+    cf[rt.CF_MAX_ITER] = config.max_iterations
+    cf[rt.CF_MAX_SPEED] = config.max_speed
+    cf[rt.CF_MAX_SPIN] = config.max_spin
+    cf[rt.CF_OUTLIER] = 0.0 if config.outlier_sigma is None else config.outlier_sigma
+    cf[rt.CF_MIN_POINTS] = config.min_points
+    cf[rt.CF_R] = params.r
+    cf[rt.CF_KD] = params.k_d
+    cf[rt.CF_KM] = params.k_m
+    cf[rt.CF_G] = params.g
+    cf[rt.CF_HIT_STEPS] = hit_steps
+    c_fit = flight_constants(params, _fit_table(table), 1e9, 1.0)
+    c_hit = flight_constants(params, table, y_hit, 1.0)
+    record = max(hit_steps, math.ceil(t_last / dt)) + 4
+    buffers = rt.RealtimeBuffers.allocate(max(k, 4), record)
+    theta = np.zeros((n, 9))
+    covariance = np.zeros((n, 9, 9))
+    out = np.zeros((n, rt.OUT_SIZE))
+    hit_cov = np.zeros((n, 10, 10))
+    rms = np.zeros(n)
+    flags = np.zeros((n, bf.N_FLAGS), dtype=np.int64)
+    bf.fit_batch(
+        frames,
+        counts,
+        cf,
+        c_fit,
+        c_hit,
+        buffers,
+        config.multi_start,
+        theta,
+        covariance,
+        out,
+        hit_cov,
+        rms,
+        flags,
+    )
+    enough = flags[:, bf.FLAG_ENOUGH].astype(bool)
+    converged = flags[:, bf.FLAG_CONVERGED].astype(bool)
+    reached = enough & converged & (flags[:, bf.FLAG_STATUS] == int(FlightStatus.PLANE))
+    hit_cov[~reached] = 0.0
+    spin_var = np.maximum(np.diagonal(covariance, axis1=1, axis2=2)[:, 6:9], 0.0)
+    fit = FitResult(
+        p0=theta[:, 0:3],
+        v0=theta[:, 3:6],
+        w0=theta[:, 6:9],
+        w0_std=np.sqrt(spin_var),
+        rms=rms,
+        n_valid=flags[:, bf.FLAG_USED].copy(),
+        enough_points=enough,
+        converged=converged,
+        iterations=flags[:, bf.FLAG_ITERATIONS].copy(),
+        covariance=covariance,
+        reached=reached,
+        hit_covariance=hit_cov,
+    )
+    hit = HitState(
+        t=out[:, rt.OUT_T].copy(),
+        p=out[:, rt.OUT_P : rt.OUT_P + 3].copy(),
+        v=out[:, rt.OUT_V : rt.OUT_V + 3].copy(),
+        w=out[:, rt.OUT_W : rt.OUT_W + 3].copy(),
+    )
+    return hit, fit
 
 
 def _last_seen(positions: ArrayLike, obs_dt: float, times: ArrayLike | None) -> FloatArray:

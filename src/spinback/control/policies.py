@@ -116,12 +116,15 @@ class FitPolicy:
         fit: settings of the trajectory fit (set its noise and spin range to the group's, e.g.
             ``FitConfig.for_group(W, noise_mm)``).
         planner: ``"aerodynamic"`` (default) or ``"parabolic"``.
+        engine: the fit's engine, ``"numpy"`` (default) or ``"compiled"``
+            (:func:`~spinback.control.estimate.estimate_hit_state`).
     """
 
     params: BallParams = field(default_factory=BallParams)
     fit: FitConfig = field(default_factory=FitConfig)
     planner: PlannerName = "aerodynamic"
     name: str = "fit"
+    engine: str = "numpy"
 
     def estimate(self, request: StrokeRequest) -> tuple[HitState, NDArray[np.bool_]]:
         """The estimated hitting-plane state of every ball and whether it is usable."""
@@ -132,6 +135,7 @@ class FitPolicy:
             self.params,
             self.fit,
             times=request.times,
+            engine=self.engine,
         )
         return hit, fit.ok
 

@@ -14,8 +14,8 @@ learner then only has to learn what the fit gets wrong:
   deviations (:func:`spin_of_action`), so that it can refine the estimate where the data allow
   and cannot wander where they do not.
 
-:func:`physics_prior` computes everything the learner needs from the frames; nothing here
-reads the truth.
+:func:`physics_prior` computes everything the learner needs from the frames (with the fit's
+compiled engine, in training and in deployment alike); nothing here reads the truth.
 """
 
 from __future__ import annotations
@@ -135,7 +135,11 @@ def physics_prior(
         ValueError: bad positions, obs_dt, y_hit or times (from the fit).
     """
     pos = np.asarray(positions, dtype=np.float64)
-    hit, result = estimate_hit_state(pos, obs_dt, y_hit, params, fit, times=times)
+    # The compiled engine: the same fit, 1.6-2× faster on a streaming window through the
+    # bounce (docs/performance.md), which made up half of the streaming learner's training.
+    hit, result = estimate_hit_state(
+        pos, obs_dt, y_hit, params, fit, times=times, engine="compiled"
+    )
     hit_std = result.hit_std
     spin_std = np.zeros((pos.shape[0], 3)) if hit_std is None else hit_std[:, 7:10]
     return prior_of_fit(
