@@ -28,21 +28,21 @@ to ~1e-10, and a bounce test on the ball's own last frame.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
 from spinback.control._realtime import (
     _ACCEPT_CHI2,
-    _NO_LIMIT,
     _PIVOTS,
     CF_G,
     CF_LAMBDA,
-    CF_MAX_ITER,
     CF_MIN_POINTS,
     CF_OBS_DT,
     CF_OUTLIER,
     CF_PRIOR,
     CF_R,
+    KERNEL_SOURCE,
     OUT_P,
     OUT_SIZE,
     OUT_T,
@@ -53,11 +53,13 @@ from spinback.control._realtime import (
     _initial_guess,
     _jit,
     _last_used,
-    _lm,
     _lu_solve,
     _on_grid,
+    fresh_fit,
     hit_flight,
+    track_sources,
 )
+from spinback.control._realtime import __file__ as _realtime_source
 from spinback.physics._kernel import OB_P, OB_V, OB_W
 
 __all__ = ["FLAG_CONVERGED", "FLAG_COV_OK", "FLAG_ENOUGH", "N_FLAGS", "fit_batch"]
@@ -112,22 +114,9 @@ def _line_guess(frames, used, span, cf, theta, sc):
 
 @_jit
 def _fit(theta, used, span, grid, frames, cf, c_fit, b):
-    """Levenberg-Marquardt from θ (fresh damping, the iteration budget): (cost, iterations)."""
-    cost, _, _, done, _, _ = _lm(
-        theta,
-        math.nan,
-        cf[CF_LAMBDA],
-        int(cf[CF_MAX_ITER]),
-        _NO_LIMIT,
-        False,
-        frames,
-        used,
-        span,
-        grid,
-        cf,
-        c_fit,
-        b,
-    )
+    """A fit from θ with fresh damping (:func:`~spinback.control._realtime.fresh_fit`):
+    (cost, iterations)."""
+    cost, _, _, done, _, _ = fresh_fit(theta, frames, used, span, grid, cf, c_fit, b)
     return cost, done
 
 
@@ -286,3 +275,7 @@ def fit_batch(
         flags[i, FLAG_COV_OK] = cov_ok
         flags[i, FLAG_ITERATIONS] = iters
         flags[i, FLAG_USED] = n_used if enough else n
+
+
+# fit_batch carries the code of the controller's pieces and of the flight kernel.
+track_sources((fit_batch,), (KERNEL_SOURCE, Path(_realtime_source)))

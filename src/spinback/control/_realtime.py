@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
@@ -608,6 +608,53 @@ def _lm(theta, cost, lam, iterations, trials, jac_ready, frames, used, span, gri
 
 
 @_jit
+def fresh_fit(theta, frames, used, span, grid, cf, c, b):
+    """:func:`_lm` from θ with fresh damping and the whole iteration budget of ``cf``: a
+    fit from a new start, as the batched fit runs each of its stages."""
+    return _lm(
+        theta,
+        math.nan,
+        cf[CF_LAMBDA],
+        int(cf[CF_MAX_ITER]),
+        _NO_LIMIT,
+        False,
+        frames,
+        used,
+        span,
+        grid,
+        cf,
+        c,
+        b,
+    )
+
+
+def fit_settings(fit, params, obs_dt, iterations, hit_steps):
+    """The fit's settings ``cf`` (slots ``CF_*``) from a ``FitConfig`` and ``BallParams``:
+    ``obs_dt`` s the camera grid, ``iterations`` the Levenberg-Marquardt budget of a fit,
+    ``hit_steps`` the steps of the flight to the hitting plane. The gate slots stay 0."""
+    dt = obs_dt / fit.substeps
+    cf = np.zeros(CF_SIZE)
+    cf[CF_OBS_DT] = obs_dt
+    cf[CF_DT] = dt
+    cf[CF_SUB] = fit.substeps
+    cf[CF_SIGMA : CF_SIGMA + 3] = fit.position_sigma
+    cf[CF_PRIOR] = 0.0 if fit.spin_sigma is None else 1.0 / fit.spin_sigma
+    cf[CF_LAMBDA] = fit.lambda_init
+    cf[CF_TOL] = fit.decrement_tolerance
+    cf[CF_MAX_ITER] = iterations
+    cf[CF_MAX_SPEED] = fit.max_speed
+    cf[CF_MAX_SPIN] = fit.max_spin
+    cf[CF_OUTLIER] = 0.0 if fit.outlier_sigma is None else fit.outlier_sigma
+    cf[CF_MIN_POINTS] = fit.min_points
+    cf[CF_R] = params.r
+    cf[CF_KD] = params.k_d
+    cf[CF_KM] = params.k_m
+    cf[CF_G] = params.g
+    cf[CF_HIT_STEPS] = hit_steps
+    return cf
+
+
+@_jit
 def _initial_guess(frames, used, span, cf, theta, sc):
     """θ from a quadratic fit in t per axis, with the spin that explains its curvature
     (``estimate._initial_guess``)."""
@@ -968,26 +1015,11 @@ def _decide(frames, used, n, theta, cost, jac_ready, lam, robust, cf, c_fit, c_h
     span = n - 1  # the flights reach the newest frame even if it left the fit: same numbers
     grid = _on_grid(frames, used, span, cf[CF_OBS_DT])
     max_iter = int(cf[CF_MAX_ITER])
-    lam0 = cf[CF_LAMBDA]
     cost, _, conv, iters, fresh, near = _lm(
         theta, cost, lam, max_iter, _NO_LIMIT, jac_ready, frames, used, span, grid, cf, c_fit, b
     )
     if robust and _outliers(frames, used, span, cf, b):
-        cost, _, conv, more, fresh, near = _lm(
-            theta,
-            math.nan,
-            lam0,
-            max_iter,
-            _NO_LIMIT,
-            False,
-            frames,
-            used,
-            span,
-            grid,
-            cf,
-            c_fit,
-            b,
-        )
+        cost, _, conv, more, fresh, near = fresh_fit(theta, frames, used, span, grid, cf, c_fit, b)
         iters += more
     # The flights of θ and its perturbations over the frames (the hit's covariance continues
     # all of them): those of the last Jacobian when it was taken at θ (a converged fit), with
@@ -1484,25 +1516,30 @@ def plan_stroke_one(p, v0, w0, cp, c_plan, b):
 # --------------------------------------------------------------------------------------------
 
 
-def _track_kernel_source() -> None:
-    """Make numba's on-disk cache of this module depend on the flight kernel's source too.
+def track_sources(dispatchers: tuple[Any, ...], sources: tuple[Path, ...]) -> None:
+    """Make numba's on-disk cache of ``dispatchers`` depend on the files ``sources`` too.
 
-    numba keys a cached function on its own file only, but the kernels here inline the
-    flight kernel of ``spinback.physics._kernel``: after a change there, a stale cache would
-    keep flying the old physics. The stamp of each cache index gets the kernel file's stamp
-    (numba internals; without them numba's own rule applies).
+    numba keys a cached function on its own file only, but a compiled function carries the
+    code of every jitted function it calls: after a change in one of their files, a stale
+    cache would keep running the old code (here: flying the old physics). The stamp of each
+    cache index gets the stamps of ``sources`` (numba internals; without them numba's own
+    rule applies).
     """
-    kernel = Path(__file__).resolve().parents[1] / "physics" / "_kernel.py"
     try:
-        st = os.stat(kernel)
-        extra = (st.st_mtime, st.st_size)
+        extra = tuple((st.st_mtime, st.st_size) for st in (os.stat(f) for f in sources))
     except OSError:
         return
-    for disp in (frame_step, decide_fit, decide_frame, hit_flight, plan_stroke_one, rereference):
+    for disp in dispatchers:
         cache_file = getattr(getattr(disp, "_cache", None), "_cache_file", None)
         stamp = getattr(cache_file, "_source_stamp", None)
         if cache_file is not None and stamp is not None:
             cache_file._source_stamp = (stamp, extra)
 
 
-_track_kernel_source()
+#: The flight kernel's file, whose code the compiled paths here inline.
+KERNEL_SOURCE = Path(__file__).resolve().parents[1] / "physics" / "_kernel.py"
+
+track_sources(
+    (frame_step, decide_fit, decide_frame, hit_flight, plan_stroke_one, rereference),
+    (KERNEL_SOURCE,),
+)

@@ -456,24 +456,13 @@ class _Compiled:
         table = _table(config.table)
         dt = config.camera_interval / fit.substeps
         self.dt = dt
-        cf = np.zeros(rt.CF_SIZE)
-        cf[rt.CF_OBS_DT] = config.camera_interval
-        cf[rt.CF_DT] = dt
-        cf[rt.CF_SUB] = fit.substeps
-        cf[rt.CF_SIGMA : rt.CF_SIGMA + 3] = fit.position_sigma
-        cf[rt.CF_PRIOR] = 0.0 if fit.spin_sigma is None else 1.0 / fit.spin_sigma
-        cf[rt.CF_LAMBDA] = fit.lambda_init
-        cf[rt.CF_TOL] = fit.decrement_tolerance
-        cf[rt.CF_MAX_ITER] = config.decision_iterations
-        cf[rt.CF_MAX_SPEED] = fit.max_speed
-        cf[rt.CF_MAX_SPIN] = fit.max_spin
-        cf[rt.CF_OUTLIER] = 0.0 if fit.outlier_sigma is None else fit.outlier_sigma
-        cf[rt.CF_MIN_POINTS] = fit.min_points
-        cf[rt.CF_R] = params.r
-        cf[rt.CF_KD] = params.k_d
-        cf[rt.CF_KM] = params.k_m
-        cf[rt.CF_G] = params.g
-        cf[rt.CF_HIT_STEPS] = math.ceil(_HIT_T_MAX / dt - 1e-9)
+        cf = rt.fit_settings(
+            fit,
+            params,
+            config.camera_interval,
+            config.decision_iterations,
+            math.ceil(_HIT_T_MAX / dt - 1e-9),
+        )
         cf[rt.CF_GATE] = config.gate
         cf[rt.CF_GATE_FLOOR] = config.gate_floor
         self.cf = cf

@@ -1204,24 +1204,7 @@ def _estimate_compiled(
     dt = obs_dt / config.substeps
     hit_steps = math.ceil(_HIT_T_MAX / dt - 1e-9)
     t_last = float(frames[:, :, 3].max(initial=0.0))
-    cf = np.zeros(rt.CF_SIZE)
-    cf[rt.CF_OBS_DT] = obs_dt
-    cf[rt.CF_DT] = dt
-    cf[rt.CF_SUB] = config.substeps
-    cf[rt.CF_SIGMA : rt.CF_SIGMA + 3] = config.position_sigma
-    cf[rt.CF_PRIOR] = 0.0 if config.spin_sigma is None else 1.0 / config.spin_sigma
-    cf[rt.CF_LAMBDA] = config.lambda_init
-    cf[rt.CF_TOL] = config.decrement_tolerance
-    cf[rt.CF_MAX_ITER] = config.max_iterations
-    cf[rt.CF_MAX_SPEED] = config.max_speed
-    cf[rt.CF_MAX_SPIN] = config.max_spin
-    cf[rt.CF_OUTLIER] = 0.0 if config.outlier_sigma is None else config.outlier_sigma
-    cf[rt.CF_MIN_POINTS] = config.min_points
-    cf[rt.CF_R] = params.r
-    cf[rt.CF_KD] = params.k_d
-    cf[rt.CF_KM] = params.k_m
-    cf[rt.CF_G] = params.g
-    cf[rt.CF_HIT_STEPS] = hit_steps
+    cf = rt.fit_settings(config, params, obs_dt, config.max_iterations, hit_steps)
     c_fit = flight_constants(params, _fit_table(table), 1e9, 1.0)
     c_hit = flight_constants(params, table, y_hit, 1.0)
     record = max(hit_steps, math.ceil(t_last / dt)) + 4
