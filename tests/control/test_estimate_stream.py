@@ -195,3 +195,29 @@ def test_the_compiled_engine_flags_what_it_cannot_fit() -> None:
     assert np.all(np.isfinite(b.p)) and np.all(np.isfinite(fb.covariance))
     with pytest.raises(ValueError, match="'fortran'"):
         estimate_hit_state(pos, req.obs_dt, req.y_hit, PARAMS, cfg, times=times, engine="fortran")
+
+
+def test_the_compiled_engine_gives_the_same_numbers_on_any_number_of_threads() -> None:
+    """Each ball is fitted on its own: slices of the balls in threads change nothing."""
+    numba = pytest.importorskip("numba")
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one numba thread only")
+    tasks = _tasks("100-1-1-3", 200, 9)
+    req = tasks.request()
+    cfg = FitConfig.for_group(100.0, (1.0, 1.0, 3.0))
+    previous = numba.get_num_threads()
+    runs = []
+    try:
+        for threads in (1, 2):
+            numba.set_num_threads(threads)
+            runs.append(
+                estimate_hit_state(
+                    req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times,
+                    engine="compiled",
+                )
+            )  # fmt: skip
+    finally:
+        numba.set_num_threads(previous)
+    (a, fa), (b, fb) = runs
+    for x, y in ((a.p, b.p), (a.w, b.w), (fa.covariance, fb.covariance), (fa.rms, fb.rms)):
+        np.testing.assert_array_equal(x, y)

@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from spinback.control._realtime import (
@@ -230,7 +231,7 @@ def _one(frames, n, cf, c_fit, c_hit, b, pre, start, trial, multi_start):
     return True, conv, status, cov_ok, iters + more, _count(used, n)
 
 
-@_jit
+@numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 def fit_batch(
     frames, counts, cf, c_fit, c_hit, b, multi_start, theta, cov, hit, hit_cov, rms, flags
 ):
@@ -242,7 +243,9 @@ def fit_batch(
         counts: (N,) int, frames per ball.
         cf, c_fit, c_hit: the fit's settings and the flight constants of the fit's table and
             of the hit flight (:mod:`spinback.control._realtime`).
-        b: :class:`~spinback.control._realtime.RealtimeBuffers` for K frames.
+        b: :class:`~spinback.control._realtime.RealtimeBuffers` for K frames (one per
+            thread: the function releases the GIL, and threads over slices of the balls
+            give the same numbers).
         multi_start: step 3 of the module docstring.
         theta, cov, hit, hit_cov, rms, flags: outputs (N, 9), (N, 9, 9), (N, OUT_SIZE),
             (N, 10, 10), (N,) m and (N, N_FLAGS) int.

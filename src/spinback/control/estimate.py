@@ -40,8 +40,10 @@ SI units.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -89,6 +91,7 @@ RECORDED_TABLE = Table(length=30.0, width=30.0, net_overhang=0.0).without_net()
 #: The engines of :func:`estimate_hit_state`.
 ENGINES = ("numpy", "compiled")
 _HIT_T_MAX = 2.0  # s: the flight to the hitting plane stops here (fly's default t_max)
+_BALLS_PER_THREAD = 64  # the compiled engine starts a thread per this many balls at least
 
 #: Robust standard deviations beyond which the streaming fit drops a frame as an outlier (the
 #: setting of ``stream-fit``: a robot's tracker jumps, a second ball).
@@ -1177,6 +1180,8 @@ def _estimate_compiled(
     order, handed to :func:`spinback.control._batch_fit.fit_batch`."""
     # Imported here: the compiled module loads numba's cache (~0.1 s), which a command that
     # never fits should not pay for.
+    import numba
+
     from spinback.control import _batch_fit as bf
     from spinback.control import _realtime as rt
     from spinback.physics._kernel import flight_constants
@@ -1208,28 +1213,29 @@ def _estimate_compiled(
     c_fit = flight_constants(params, _fit_table(table), 1e9, 1.0)
     c_hit = flight_constants(params, table, y_hit, 1.0)
     record = max(hit_steps, math.ceil(t_last / dt)) + 4
-    buffers = rt.RealtimeBuffers.allocate(max(k, 4), record)
     theta = np.zeros((n, 9))
     covariance = np.zeros((n, 9, 9))
     out = np.zeros((n, rt.OUT_SIZE))
     hit_cov = np.zeros((n, 10, 10))
     rms = np.zeros(n)
     flags = np.zeros((n, bf.N_FLAGS), dtype=np.int64)
-    bf.fit_batch(
-        frames,
-        counts,
-        cf,
-        c_fit,
-        c_hit,
-        buffers,
-        config.multi_start,
-        theta,
-        covariance,
-        out,
-        hit_cov,
-        rms,
-        flags,
-    )
+
+    def fit_rows(rows: slice) -> None:
+        buffers = rt.RealtimeBuffers.allocate(max(k, 4), record)
+        bf.fit_batch(
+            *(frames[rows], counts[rows], cf, c_fit, c_hit, buffers, config.multi_start),
+            *(theta[rows], covariance[rows], out[rows], hit_cov[rows], rms[rows], flags[rows]),
+        )
+
+    # numba's threads (one in each worker of a study), each over its own slice of the balls:
+    # every ball is fitted on its own, so the numbers do not depend on the split.
+    threads = max(1, min(numba.get_num_threads(), n // _BALLS_PER_THREAD))
+    if threads == 1:
+        fit_rows(slice(0, n))
+    else:
+        bounds = np.linspace(0, n, threads + 1).astype(int)
+        with ThreadPoolExecutor(threads) as pool:
+            list(pool.map(fit_rows, [slice(lo, hi) for lo, hi in itertools.pairwise(bounds)]))
     enough = flags[:, bf.FLAG_ENOUGH].astype(bool)
     converged = flags[:, bf.FLAG_CONVERGED].astype(bool)
     reached = enough & converged & (flags[:, bf.FLAG_STATUS] == int(FlightStatus.PLANE))
