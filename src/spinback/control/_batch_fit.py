@@ -44,11 +44,7 @@ from spinback.control._realtime import (
     CF_PRIOR,
     CF_R,
     KERNEL_SOURCE,
-    OUT_P,
     OUT_SIZE,
-    OUT_T,
-    OUT_V,
-    OUT_W,
     _count,
     _decide,
     _initial_guess,
@@ -58,10 +54,10 @@ from spinback.control._realtime import (
     _on_grid,
     fresh_fit,
     hit_flight,
+    hit_out,
     track_sources,
 )
 from spinback.control._realtime import __file__ as _realtime_source
-from spinback.physics._kernel import OB_P, OB_V, OB_W
 
 __all__ = ["FLAG_CONVERGED", "FLAG_COV_OK", "FLAG_ENOUGH", "N_FLAGS", "fit_batch"]
 
@@ -184,11 +180,7 @@ def _one(frames, n, cf, c_fit, c_hit, b, pre, start, trial, multi_start):
             for j in range(10):
                 b.hit_cov[i, j] = 0.0
         status, t_end = hit_flight(theta, cf, c_hit, b)
-        b.out[OUT_T] = t_end
-        for j in range(3):
-            b.out[OUT_P + j] = b.fl_ob[0, OB_P + j]
-            b.out[OUT_V + j] = b.fl_ob[0, OB_V + j]
-            b.out[OUT_W + j] = b.fl_ob[0, OB_W + j]
+        hit_out(t_end, b)
         return False, False, status, False, 0, n
     grid = _on_grid(frames, used, span, cf[CF_OBS_DT])
     _initial_guess(frames, used, span, cf, theta, b.scratch)
@@ -277,7 +269,7 @@ def fit_batch(
         flags[i, FLAG_STATUS] = status
         flags[i, FLAG_COV_OK] = cov_ok
         flags[i, FLAG_ITERATIONS] = iters
-        flags[i, FLAG_USED] = n_used if enough else n
+        flags[i, FLAG_USED] = n_used
 
 
 # fit_batch carries the code of the controller's pieces and of the flight kernel.

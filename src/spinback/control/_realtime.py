@@ -73,6 +73,9 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
+#: s, the longest flight to the hitting plane (``estimate_hit_state``'s: fly's default t_max).
+HIT_T_MAX = 2.0
+
 # Slots of the fit settings ``cf``.
 CF_OBS_DT = 0  #: s, the camera grid step (frames at k·obs_dt use the grid model)
 CF_DT = 1  #: s, the model's integration step obs_dt / substeps
@@ -628,10 +631,10 @@ def fresh_fit(theta, frames, used, span, grid, cf, c, b):
     )
 
 
-def fit_settings(fit, params, obs_dt, iterations, hit_steps):
+def fit_settings(fit, params, obs_dt, iterations):
     """The fit's settings ``cf`` (slots ``CF_*``) from a ``FitConfig`` and ``BallParams``:
-    ``obs_dt`` s the camera grid, ``iterations`` the Levenberg-Marquardt budget of a fit,
-    ``hit_steps`` the steps of the flight to the hitting plane. The gate slots stay 0."""
+    ``obs_dt`` s the camera grid, ``iterations`` the Levenberg-Marquardt budget of a fit; the
+    flight to the hitting plane lasts at most :data:`HIT_T_MAX`. The gate slots stay 0."""
     dt = obs_dt / fit.substeps
     cf = np.zeros(CF_SIZE)
     cf[CF_OBS_DT] = obs_dt
@@ -650,7 +653,7 @@ def fit_settings(fit, params, obs_dt, iterations, hit_steps):
     cf[CF_KD] = params.k_d
     cf[CF_KM] = params.k_m
     cf[CF_G] = params.g
-    cf[CF_HIT_STEPS] = hit_steps
+    cf[CF_HIT_STEPS] = math.ceil(HIT_T_MAX / dt - 1e-9)
     return cf
 
 
@@ -926,6 +929,18 @@ def _continue(theta, m, cf, c_hit, b, t_seen):
 
 
 @_jit
+def hit_out(t_hit, b):
+    """The hit (time ``t_hit`` s and the end state of flight 0) → ``b.out`` slots ``OUT_T``
+    to ``OUT_W``."""
+    out = b.out
+    out[OUT_T] = t_hit
+    for j in range(3):
+        out[OUT_P + j] = b.fl_ob[0, OB_P + j]
+        out[OUT_V + j] = b.fl_ob[0, OB_V + j]
+        out[OUT_W + j] = b.fl_ob[0, OB_W + j]
+
+
+@_jit
 def _hit_covariance(theta, cf, c_hit, b):
     """Σ_hit = J Σ_θ Jᵀ of the hit (t, p, v, ω) by forward differences (``_hit_covariance``),
     from the ends of θ's flight (row 0) and its 9 perturbations (rows 1..9) at the plane.
@@ -1035,13 +1050,8 @@ def _decide(frames, used, n, theta, cost, jac_ready, lam, robust, cf, c_fit, c_h
     usable = conv or 2.0 * cost / (3.0 * max(n_used, 1)) <= _ACCEPT_CHI2
     t_seen = frames[_last_used(used, span), 3]
     status, t_hit = _continue(theta, _N_FLIGHTS, cf, c_hit, b, t_seen)
-    out = b.out
-    out[OUT_T] = t_hit
-    for j in range(3):
-        out[OUT_P + j] = b.fl_ob[0, OB_P + j]
-        out[OUT_V + j] = b.fl_ob[0, OB_V + j]
-        out[OUT_W + j] = b.fl_ob[0, OB_W + j]
-    out[OUT_COST] = cost
+    hit_out(t_hit, b)
+    b.out[OUT_COST] = cost
     cov_ok = False
     if status == _PLANE:
         cov_ok = _hit_covariance(theta, cf, c_hit, b)

@@ -133,7 +133,6 @@ TABLES: tuple[TableName, ...] = get_args(TableName)
 
 _FORMAT = "spinback.controller"
 _VERSION = 1
-_HIT_T_MAX = 2.0  # s: estimate_hit_state flies the fitted state this long (fly's default)
 _PLAN_DT = 0.008  # s: plan_stroke's flight step
 _PLAN_T_MAX = 3.0  # s: planner._T_MAX
 _PLAN_TOL = 1e-4  # m: plan_stroke's shooting tolerance
@@ -456,13 +455,7 @@ class _Compiled:
         table = _table(config.table)
         dt = config.camera_interval / fit.substeps
         self.dt = dt
-        cf = rt.fit_settings(
-            fit,
-            params,
-            config.camera_interval,
-            config.decision_iterations,
-            math.ceil(_HIT_T_MAX / dt - 1e-9),
-        )
+        cf = rt.fit_settings(fit, params, config.camera_interval, config.decision_iterations)
         cf[rt.CF_GATE] = config.gate
         cf[rt.CF_GATE_FLOOR] = config.gate_floor
         self.cf = cf
@@ -488,7 +481,7 @@ class _Compiled:
         cp[rt.CP_NET] = config.net_height
         self.cp = cp
         # Grid points of the longest model flight: 2 s of frames at dt, plus the ends.
-        self.record = math.ceil(_HIT_T_MAX / dt) + 4
+        self.record = math.ceil(rt.HIT_T_MAX / dt) + 4
 
 
 _WARM = False
@@ -832,7 +825,7 @@ class StrokeController:
             else:
                 self._commit()
             return None
-        if self._n >= cfg.max_frames or (self._n and t - self._t0 > _HIT_T_MAX):
+        if self._n >= cfg.max_frames or (self._n and t - self._t0 > rt.HIT_T_MAX):
             self._drop("full")
             if self._status == "decided":
                 self._commit()

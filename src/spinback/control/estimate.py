@@ -90,7 +90,6 @@ RECORDED_TABLE = Table(length=30.0, width=30.0, net_overhang=0.0).without_net()
 
 #: The engines of :func:`estimate_hit_state`.
 ENGINES = ("numpy", "compiled")
-_HIT_T_MAX = 2.0  # s: the flight to the hitting plane stops here (fly's default t_max)
 _BALLS_PER_THREAD = 64  # the compiled engine starts a thread per this many balls at least
 
 #: Robust standard deviations beyond which the streaming fit drops a frame as an outlier (the
@@ -791,14 +790,8 @@ def fit_initial_state(
     obs = _check_positions(positions)
     obs_dt = _check_obs_dt(obs_dt)
     n = obs.shape[0]
-    valid = np.all(np.isfinite(obs), axis=2)
-    t_obs = None
-    if times is not None:
-        t_obs = np.asarray(times, dtype=np.float64)
-        if t_obs.shape != obs.shape[:2]:
-            raise ValueError(f"times must have shape {obs.shape[:2]}, got {t_obs.shape}")
-        with np.errstate(invalid="ignore"):
-            valid &= np.isfinite(t_obs) & (t_obs >= 0.0)
+    valid, t_obs = _valid_samples(obs, times)
+    if t_obs is not None:
         t_obs = np.where(valid, t_obs, 0.0)
         on_grid = _grid_columns(t_obs, valid, obs_dt)
         if on_grid is not None:
@@ -884,6 +877,26 @@ def fit_initial_state(
         iterations=iterations,
         covariance=covariance,
     )
+
+
+def _valid_samples(
+    obs: FloatArray, times: ArrayLike | None
+) -> tuple[NDArray[np.bool_], FloatArray | None]:
+    """(N, K) the samples that enter a fit (finite position, and a finite stamp ≥ 0), and
+    the stamps (N, K) s as given (None without ``times``).
+
+    Raises:
+        ValueError: times not of the positions' (N, K) shape.
+    """
+    valid = np.all(np.isfinite(obs), axis=2)
+    if times is None:
+        return valid, None
+    stamps = np.asarray(times, dtype=np.float64)
+    if stamps.shape != obs.shape[:2]:
+        raise ValueError(f"times must have shape {obs.shape[:2]}, got {stamps.shape}")
+    with np.errstate(invalid="ignore"):
+        valid &= np.isfinite(stamps) & (stamps >= 0.0)
+    return valid, stamps
 
 
 def _grid_columns(
@@ -1189,15 +1202,9 @@ def _estimate_compiled(
     obs = _check_positions(positions)
     obs_dt = _check_obs_dt(obs_dt)
     n, k = obs.shape[0], obs.shape[1]
-    valid = np.all(np.isfinite(obs), axis=2)
-    if times is None:
+    valid, stamps = _valid_samples(obs, times)
+    if stamps is None:
         stamps = np.broadcast_to(np.arange(k) * obs_dt, (n, k))
-    else:
-        stamps = np.asarray(times, dtype=np.float64)
-        if stamps.shape != (n, k):
-            raise ValueError(f"times must have shape {(n, k)}, got {stamps.shape}")
-        with np.errstate(invalid="ignore"):
-            valid &= np.isfinite(stamps) & (stamps >= 0.0)
     order = np.argsort(np.where(valid, stamps, np.inf), axis=1, kind="stable")
     counts = valid.sum(axis=1).astype(np.int64)
     kept = np.take_along_axis(valid, order, axis=1)
@@ -1206,13 +1213,11 @@ def _estimate_compiled(
         kept[:, :, None], np.take_along_axis(obs, order[:, :, None], 1), 0.0
     )
     frames[:, :, 3] = np.where(kept, np.take_along_axis(stamps, order, axis=1), 0.0)
-    dt = obs_dt / config.substeps
-    hit_steps = math.ceil(_HIT_T_MAX / dt - 1e-9)
-    t_last = float(frames[:, :, 3].max(initial=0.0))
-    cf = rt.fit_settings(config, params, obs_dt, config.max_iterations, hit_steps)
+    cf = rt.fit_settings(config, params, obs_dt, config.max_iterations)
     c_fit = flight_constants(params, _fit_table(table), 1e9, 1.0)
     c_hit = flight_constants(params, table, y_hit, 1.0)
-    record = max(hit_steps, math.ceil(t_last / dt)) + 4
+    t_last = float(frames[:, :, 3].max(initial=0.0))
+    record = max(int(cf[rt.CF_HIT_STEPS]), math.ceil(t_last / cf[rt.CF_DT])) + 4
     theta = np.zeros((n, 9))
     covariance = np.zeros((n, 9, 9))
     out = np.zeros((n, rt.OUT_SIZE))
