@@ -101,6 +101,50 @@ def test_actor_objective_is_the_minimum_of_the_twin_critics() -> None:
     assert abs(float(q1)) < 10.0
 
 
+def test_the_actor_step_leaves_the_critics_weights_and_takes_the_plain_gradient() -> None:
+    """The actor's loss adds nothing to the critics' weight gradients (they are the critic
+    step's after an actor step), and the actor steps exactly as with the gradient taken
+    through critics that are not frozen (plain autograd, the reference)."""
+    rng = np.random.default_rng(5)
+    agent = Agent(
+        STATE, TrainConfig(policy_delay=1, batch_size=64), torch.Generator().manual_seed(0)
+    )
+    with torch.no_grad():
+        agent.actor.net[-1].weight.normal_(0.0, 0.3, generator=torch.Generator().manual_seed(1))
+    buffer = ReplayBuffer(64, STATE)
+    buffer.add(torch.randn(64, STATE), rng.uniform(-1, 1, (64, 3)), rng.uniform(-1, 1, 64))
+    reference = Agent(STATE, agent.config, torch.Generator().manual_seed(0))
+    reference.load_state_dict(agent.state_dict())
+    states, actions, rewards = buffer.sample(64, np.random.default_rng(6))
+
+    info = agent.update(buffer, np.random.default_rng(6))
+    assert "actor_q" in info
+
+    # The reference: the same critic step, then the actor's loss through unfrozen critics.
+    loss = torch.nn.functional.mse_loss(reference.critic1(states, actions), rewards)
+    loss = loss + torch.nn.functional.mse_loss(reference.critic2(states, actions), rewards)
+    reference.critic_optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    reference.critic_optimizer.step()
+    critics = [*agent.critic1.parameters(), *agent.critic2.parameters()]
+    reference_critics = [*reference.critic1.parameters(), *reference.critic2.parameters()]
+    for a, b in zip(critics, reference_critics, strict=True):
+        assert torch.equal(a.grad, b.grad)  # the critic step's gradient, nothing added
+    pi = reference.actor(states)
+    q = torch.minimum(reference.critic1(states, pi), reference.critic2(states, pi))
+    actor_loss = -q.mean() + reference.config.actor_prior_weight * (pi**2).sum(-1).mean()
+    reference.actor_optimizer.zero_grad(set_to_none=True)
+    actor_loss.backward()
+    assert any(
+        not torch.equal(a.grad, b.grad) for a, b in zip(critics, reference_critics, strict=True)
+    )  # plain autograd did add the actor loss's gradient to the critics' weights
+    reference.actor_optimizer.step()
+    for a, b in zip(agent.actor.parameters(), reference.actor.parameters(), strict=True):
+        assert torch.equal(a, b)
+    for a, b in zip(agent.critic1.parameters(), reference.critic1.parameters(), strict=True):
+        assert torch.equal(a, b)
+
+
 def test_exploration_stays_in_the_box() -> None:
     rng = np.random.default_rng(4)
     agent = _agent()

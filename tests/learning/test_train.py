@@ -130,6 +130,24 @@ def test_resume_after_an_interruption_ends_like_an_uninterrupted_run(runs, tmp_p
     assert torch.equal(a["buffer"]["states"], b["buffer"]["states"])
 
 
+def test_prefetching_the_next_batch_changes_no_number(runs, tmp_path) -> None:
+    """The next batch drawn and encoded in a second thread during the updates, or in turn:
+    the same run, also when it is interrupted with a batch in flight and resumed."""
+    calm, interrupted = tmp_path / "in-turn", tmp_path / "prefetched"
+    train(TINY, calm, prefetch=False)
+
+    def stop_at_600(phase: str, done: int, total: int, info: dict) -> None:
+        if phase == "agent" and done == 600:  # the batch of 600-800 is being prefetched
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        train(TINY, interrupted, prefetch=True, progress=stop_at_600)
+    train(TINY, interrupted, prefetch=True)
+    for run in (calm, interrupted):
+        assert (run / "log.csv").read_text() == (runs["a"] / "log.csv").read_text()
+        assert _same_weights(run, runs["a"])
+
+
 def test_balls_drawn_in_chunks_resume_across_a_chunk_boundary(tmp_path, monkeypatch) -> None:
     """Chunks of 400 episodes (two batches): a run stopped inside the second chunk draws that
     chunk again from its own generator and ends like an uninterrupted run."""

@@ -112,29 +112,31 @@ def _line_guess(frames, used, span, cf, theta, sc):
 @_jit
 def _fit(theta, used, span, grid, frames, cf, c_fit, b):
     """A fit from θ with fresh damping (:func:`~spinback.control._realtime.fresh_fit`):
-    (cost, iterations)."""
-    cost, _, _, done, _, _ = fresh_fit(theta, frames, used, span, grid, cf, c_fit, b)
-    return cost, done
+    (cost, iterations, at a minimum with its Jacobian in ``b``: it converged on the decrement
+    at its last Jacobian, so that ``b.jac`` and the flights of ``b`` are those of θ)."""
+    cost, _, conv, done, fresh, _ = fresh_fit(theta, frames, used, span, grid, cf, c_fit, b)
+    return cost, done, conv and fresh
 
 
 @_jit
 def _across_bounce(frames, used, pre, span, grid, theta, start, trial, cf, c_fit, b):
     """θ for a window with a bounce (step 2 of the module docstring); ``pre`` holds the frames
-    before the lowest one. Returns the iterations spent."""
+    before the lowest one. Returns (iterations spent, the cost at θ, whether ``b`` holds θ's
+    converged Jacobian: the whole-window fit explained the frames at once)."""
     n_pre = _count(pre, span + 1)
     last_pre = _last_used(pre, span)
     _line_guess(frames, pre, last_pre, cf, theta, b.scratch)
     iters = 0
     if n_pre >= 4:
-        _, done = _fit(theta, pre, last_pre, grid, frames, cf, c_fit, b)
+        _, done, _ = _fit(theta, pre, last_pre, grid, frames, cf, c_fit, b)
         iters += done
     for j in range(9):
         start[j] = theta[j]
-    cost, done = _fit(theta, used, span, grid, frames, cf, c_fit, b)
+    cost, done, ready = _fit(theta, used, span, grid, frames, cf, c_fit, b)
     iters += done
     n_data = 3.0 * max(_count(used, span + 1), 1)
     if 2.0 * cost / n_data <= _ACCEPT_CHI2:
-        return iters
+        return iters, cost, ready
     prior = cf[CF_PRIOR]
     scale = 100.0 / math.sqrt(3.0) if prior == 0.0 else 1.0 / prior
     most = 0
@@ -145,13 +147,13 @@ def _across_bounce(frames, used, pre, span, grid, theta, start, trial, cf, c_fit
             trial[6 + j] = 0.0
         if s > 0:
             trial[6 + (s - 1) // 2] = scale if s % 2 == 1 else -scale
-        c, done = _fit(trial, used, span, grid, frames, cf, c_fit, b)
+        c, done, _ = _fit(trial, used, span, grid, frames, cf, c_fit, b)
         most = max(most, done)
         if c < cost:
             cost = c
             for j in range(9):
                 theta[j] = trial[j]
-    return iters + most
+    return iters + most, cost, False
 
 
 @_jit
@@ -193,26 +195,33 @@ def _one(frames, n, cf, c_fit, c_hit, b, pre, start, trial, multi_start):
             kmin = k
     for k in range(n):
         pre[k] = 1 if k < kmin else 0
+    # The final fit starts from θ's converged Jacobian when a stage left it in ``b``: its
+    # first iteration would fly the same flights again and stop on the same decrement.
+    cost, ready = math.nan, False
     if kmin < span and zmin < cf[CF_R] + _BOUNCE_Z and kmin >= 2:
-        iters += _across_bounce(frames, used, pre, span, grid, theta, start, trial, cf, c_fit, b)
+        done, cost, ready = _across_bounce(
+            frames, used, pre, span, grid, theta, start, trial, cf, c_fit, b
+        )
+        iters += done
     if multi_start:
         for j in range(9):
             trial[j] = theta[j]
         for j in range(3):
             trial[6 + j] = 0.0
-        cost, done = _fit(theta, used, span, grid, frames, cf, c_fit, b)
-        c, more = _fit(trial, used, span, grid, frames, cf, c_fit, b)
+        cost, done, _ = _fit(theta, used, span, grid, frames, cf, c_fit, b)
+        c, more, _ = _fit(trial, used, span, grid, frames, cf, c_fit, b)
         if c < cost:
             for j in range(9):
                 theta[j] = trial[j]
         iters += max(done, more)
+        cost, ready = math.nan, False
     _, conv, status, cov_ok, more = _decide(
         frames,
         used,
         n,
         theta,
-        math.nan,
-        False,
+        cost if ready else math.nan,
+        ready,
         cf[CF_LAMBDA],
         cf[CF_OUTLIER] > 0.0,
         cf,

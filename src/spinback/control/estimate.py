@@ -91,6 +91,7 @@ RECORDED_TABLE = Table(length=30.0, width=30.0, net_overhang=0.0).without_net()
 #: The engines of :func:`estimate_hit_state`.
 ENGINES = ("numpy", "compiled")
 _BALLS_PER_THREAD = 64  # the compiled engine starts a thread per this many balls at least
+_SLICES_PER_THREAD = 4  # and hands each thread this many slices of the balls, one at a time
 
 #: Robust standard deviations beyond which the streaming fit drops a frame as an outlier (the
 #: setting of ``stream-fit``: a robot's tracker jumps, a second ball).
@@ -1232,13 +1233,15 @@ def _estimate_compiled(
             *(theta[rows], covariance[rows], out[rows], hit_cov[rows], rms[rows], flags[rows]),
         )
 
-    # numba's threads (one in each worker of a study), each over its own slice of the balls:
-    # every ball is fitted on its own, so the numbers do not depend on the split.
+    # numba's threads (one in each worker of a study) over slices of the balls: every ball is
+    # fitted on its own, so the numbers do not depend on the split. A few slices per thread,
+    # so that a thread that shares its core (a training's updates) takes fewer of them.
     threads = max(1, min(numba.get_num_threads(), n // _BALLS_PER_THREAD))
     if threads == 1:
         fit_rows(slice(0, n))
     else:
-        bounds = np.linspace(0, n, threads + 1).astype(int)
+        slices = min(_SLICES_PER_THREAD * threads, n // _BALLS_PER_THREAD)
+        bounds = np.linspace(0, n, slices + 1).astype(int)
         with ThreadPoolExecutor(threads) as pool:
             list(pool.map(fit_rows, [slice(lo, hi) for lo, hi in itertools.pairwise(bounds)]))
     enough = flags[:, bf.FLAG_ENOUGH].astype(bool)

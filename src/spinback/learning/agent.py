@@ -24,6 +24,8 @@ Batch sizes, learning rates and the rest are in :class:`~spinback.learning.confi
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -68,6 +70,20 @@ class Critic(nn.Module):
     def forward(self, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """(N, state_size), (N, 3) → (N,)."""
         return self.net(torch.cat([state, action], dim=1)).squeeze(1)
+
+
+@contextmanager
+def _frozen(*modules: nn.Module) -> Iterator[None]:
+    """Build the block's graph with ``modules``' parameters as constants (no weight gradients
+    recorded), then let them train again: gradients still flow through the modules."""
+    params = [p for m in modules for p in m.parameters() if p.requires_grad]
+    for p in params:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in params:
+            p.requires_grad_(True)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -226,7 +242,11 @@ class Agent:
         # Actor (delayed): ascend min(Q1, Q2) at its own action (clipped double-Q).
         if self.updates % self.config.policy_delay == 0:
             pi = self.actor(states)
-            q = torch.minimum(self.critic1(states, pi), self.critic2(states, pi))
+            # The critics only pass the gradient on to π: their weights take none from this
+            # loss, so backward skips their weight gradients (a quarter of the actor step;
+            # the actor's gradient, and so every number, is the same).
+            with _frozen(self.critic1, self.critic2):
+                q = torch.minimum(self.critic1(states, pi), self.critic2(states, pi))
             actor_loss = -q.mean()
             if self.config.encoder == "physics" and self.config.actor_prior_weight > 0:
                 # A Gaussian prior on the correction: the fit's spin (a = 0) is the MAP
@@ -237,7 +257,7 @@ class Agent:
                     pi_anchor = anchor(states)
                 actor_loss = actor_loss + anchor_weight * ((pi - pi_anchor) ** 2).sum(-1).mean()
             self.actor_optimizer.zero_grad(set_to_none=True)
-            actor_loss.backward()  # also fills the critics' grads; zeroed before their next step
+            actor_loss.backward()
             self.actor_optimizer.step()
             info["actor_q"] = float(q.mean().detach())
         return info

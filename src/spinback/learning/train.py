@@ -18,7 +18,10 @@ Episodes are simulated in batches (encode → act with exploration noise →
 ball's state is computed once. The batches' balls (``sample_tasks``) do not depend on the
 agent, so they are drawn a chunk of batches at a time (:data:`EPISODE_CHUNK` episodes, each
 chunk from its own generator spawned from the episodes stream): the serve generator's
-rejection rounds then cost a tenth as many calls.
+rejection rounds then cost a tenth as many calls. Nor do their encodings (the fits and the
+frozen LSTM), so with a core to spare (``prefetch``) the next batch is drawn and encoded in a
+second thread while the agent takes its gradient steps on this one: the same batches in the
+same order, and so the same numbers.
 
 **Resuming.** Calling :func:`train` again on an interrupted folder (the same config) continues
 from the last checkpoint and ends with the same numbers, bit for bit, as an uninterrupted run:
@@ -52,6 +55,8 @@ import shutil
 import time
 import warnings
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -214,6 +219,17 @@ def _pin_threads(config: TrainConfig) -> None:
     on two shared cores their spin-waiting made an LSTM step ~75× slower (measured).
     """
     torch.set_num_threads(config.torch_threads)
+
+
+def _spare_core() -> bool:
+    """Whether a second thread may prefetch the agent's next batch: numba has more than one
+    thread (a study's workers are given one each, one core per worker), and its threading
+    layer is the work queue, which leaves torch's own thread count alone (the OpenMP layer
+    would reset it under the agent's updates, see :func:`_pin_threads`)."""
+    import numba
+
+    layer = str(numba.config.THREADING_LAYER)  # type: ignore[attr-defined]
+    return numba.get_num_threads() > 1 and layer == "workqueue"
 
 
 def _rng_state(rng: np.random.Generator) -> str:
@@ -625,6 +641,7 @@ def train(
     progress: Progress | None = None,
     encoder_from: str | Path | None = None,
     episodes: EpisodeStore | None = None,
+    prefetch: bool | None = None,
 ) -> TrainResult:
     """Pre-train the encoder, then train the agent; resumable (module docstring).
 
@@ -641,6 +658,10 @@ def train(
         episodes: a store of episodes: a run of the same episodes (:class:`EpisodeStore`)
             reads its balls and encodings there, bit for bit those it would draw and encode,
             and leaves its own for the next one.
+        prefetch: draw and encode the next batch in a second thread during the agent's
+            updates (the same numbers either way); None: when there is a core to spare for
+            it: numba may use more than one thread, on its work-queue layer (not in a study's
+            one-core workers).
 
     Returns:
         The run's :class:`TrainResult`.
@@ -656,7 +677,15 @@ def train(
     with folder_lock(out_dir), torch_threads(config.torch_threads):
         remove_stale_temporaries(out_dir)
         try:
-            return _train(config, out_dir, params or BallParams(), progress, encoder_from, episodes)
+            return _train(
+                config,
+                out_dir,
+                params or BallParams(),
+                progress,
+                encoder_from,
+                episodes,
+                _spare_core() if prefetch is None else prefetch,
+            )
         except Exception:
             if created and not _has_progress(out_dir):
                 shutil.rmtree(out_dir, ignore_errors=True)  # nothing worth keeping
@@ -670,6 +699,7 @@ def _train(
     progress: Progress | None,
     encoder_from: str | Path | None,
     store: EpisodeStore | None,
+    prefetch: bool,
 ) -> TrainResult:
     _prepare(out_dir, config, params)
     result_path = out_dir / "result.json"
@@ -734,61 +764,76 @@ def _train(
             },
         )
 
-    t_loop = time.perf_counter()
-    while state.episodes < config.episodes:
-        n = min(config.episodes_per_batch, config.episodes - state.episodes)
-        states, actions, rewards, success = _play_batch(
-            config=config,
-            params=params,
-            agent=agent,
-            state=state,
-            batch=episodes.batch(state.episodes, n),
-            rng_explore=rngs["exploration"],
-        )
-        buffer.add(states, actions, rewards)
-        noise = _noise(config, state.episodes)
-        state.episodes += n
-        state.recent_rewards = np.concatenate([state.recent_rewards, rewards])[-config.log_window :]
-        state.recent_success = np.concatenate([state.recent_success, success])[-config.log_window :]
+    def batch_size(start: int) -> int:
+        return min(config.episodes_per_batch, config.episodes - start)
 
-        n_updates = round(config.updates_per_batch * n / config.episodes_per_batch)
-        critic_losses, actor_qs = [], []
-        if buffer.size >= config.batch_size:
-            _pin_threads(config)
-            for _ in range(n_updates):
-                info = agent.update(buffer, rngs["replay"])
-                critic_losses.append(info["critic_loss"])
-                if "actor_q" in info:
-                    actor_qs.append(info["actor_q"])
-        row = [
-            float(state.episodes),
-            float(rewards.mean()),
-            float(state.recent_rewards.mean()),
-            float(success.mean()),
-            float(state.recent_success.mean()),
-            float(np.mean(critic_losses)) if critic_losses else float("nan"),
-            float(np.mean(actor_qs)) if actor_qs else float("nan"),
-            float(noise),
-        ]
-        state.log.append(row)
-        with log_path.open("a", encoding="utf-8") as handle:
-            handle.write(",".join(_fmt(row)) + "\n")
-        if writer is not None:  # pragma: no cover - tensorboard is not installed here
-            for name, value in zip(LOG_COLUMNS[1:], row[1:], strict=True):
-                writer.add_scalar(name, value, state.episodes)
-        previous = state.episodes - n
-        if (
-            state.episodes // config.checkpoint_every > previous // config.checkpoint_every
-            or state.episodes == config.episodes
-        ):
-            checkpoint()
-        if progress is not None:
-            progress(
-                "agent",
-                state.episodes,
-                config.episodes,
-                {"moving_reward": row[2], "moving_success": row[4]},
+    t_loop = time.perf_counter()
+    with ThreadPoolExecutor(1, "prefetch") if prefetch else nullcontext() as pool:
+        ahead: Future[tuple[TaskBatch, Encoded]] | None = None  # the next batch, in the pool
+        while state.episodes < config.episodes:
+            n = batch_size(state.episodes)
+            batch = episodes.batch(state.episodes, n) if ahead is None else ahead.result()
+            states, actions, rewards, success = _play_batch(
+                config=config,
+                params=params,
+                agent=agent,
+                state=state,
+                batch=batch,
+                rng_explore=rngs["exploration"],
             )
+            buffer.add(states, actions, rewards)
+            noise = _noise(config, state.episodes)
+            state.episodes += n
+            ahead = None
+            if pool is not None and state.episodes < config.episodes:
+                # Submitted after the play, whose plans fly numba's parallel kernels: its
+                # work-queue layer takes one launching thread at a time.
+                ahead = pool.submit(episodes.batch, state.episodes, batch_size(state.episodes))
+            state.recent_rewards = np.concatenate([state.recent_rewards, rewards])[
+                -config.log_window :
+            ]
+            state.recent_success = np.concatenate([state.recent_success, success])[
+                -config.log_window :
+            ]
+
+            n_updates = round(config.updates_per_batch * n / config.episodes_per_batch)
+            critic_losses, actor_qs = [], []
+            if buffer.size >= config.batch_size:
+                _pin_threads(config)
+                for _ in range(n_updates):
+                    info = agent.update(buffer, rngs["replay"])
+                    critic_losses.append(info["critic_loss"])
+                    if "actor_q" in info:
+                        actor_qs.append(info["actor_q"])
+            row = [
+                float(state.episodes),
+                float(rewards.mean()),
+                float(state.recent_rewards.mean()),
+                float(success.mean()),
+                float(state.recent_success.mean()),
+                float(np.mean(critic_losses)) if critic_losses else float("nan"),
+                float(np.mean(actor_qs)) if actor_qs else float("nan"),
+                float(noise),
+            ]
+            state.log.append(row)
+            with log_path.open("a", encoding="utf-8") as handle:
+                handle.write(",".join(_fmt(row)) + "\n")
+            if writer is not None:  # pragma: no cover - tensorboard is not installed here
+                for name, value in zip(LOG_COLUMNS[1:], row[1:], strict=True):
+                    writer.add_scalar(name, value, state.episodes)
+            previous = state.episodes - n
+            if (
+                state.episodes // config.checkpoint_every > previous // config.checkpoint_every
+                or state.episodes == config.episodes
+            ):
+                checkpoint()
+            if progress is not None:
+                progress(
+                    "agent",
+                    state.episodes,
+                    config.episodes,
+                    {"moving_reward": row[2], "moving_success": row[4]},
+                )
     if writer is not None:  # pragma: no cover
         writer.close()
     t_agent = time.perf_counter() - t_loop
