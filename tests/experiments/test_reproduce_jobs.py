@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
-from spinback.experiments.reproduce import StudyConfig, _jobs, default_jobs, run_study
+from spinback.experiments.reproduce import (
+    StudyConfig,
+    _jobs,
+    _longest_first,
+    default_jobs,
+    run_study,
+)
 
 
 def _done(path) -> None:
@@ -41,6 +49,17 @@ def test_the_parts_still_to_run_are_those_without_results(tmp_path) -> None:
     # Without the paper's set-up, spinback's evaluation finishes the part.
     alone = StudyConfig(groups=("100-0-0-0",), seeds=(1,), paper_setup=False, stream_lead=None)
     assert _jobs(tmp_path, alone) == [("lead-curve", 1, alone.lead_curve_group)]
+
+
+def test_the_workers_take_the_longest_parts_first() -> None:
+    """Streaming sections, then the groups' set-ups, the short lead curve last; within a kind
+    the larger spin range and noise first: every part once."""
+    config = StudyConfig(groups=("100-0-0-0", "300-2-2-5", "100-1-1-3"), seeds=(0, 1))
+    order = _longest_first(_jobs(Path("/nonexistent"), config))
+    assert sorted(order) == sorted(_jobs(Path("/nonexistent"), config))
+    assert [j[0] for j in order] == ["stream"] * 6 + ["group"] * 6 + ["lead-curve"]
+    assert [j[2] for j in order[:6]] == ["300-2-2-5"] * 2 + ["100-1-1-3"] * 2 + ["100-0-0-0"] * 2
+    assert [j[1] for j in order[:2]] == [0, 1]
 
 
 @pytest.mark.parametrize("jobs", [0, -1, 1.5, True])

@@ -703,6 +703,22 @@ def _jobs(out: Path, config: StudyConfig) -> list[tuple[_JobKind, int, str]]:
     return todo
 
 
+def _longest_first(todo: Sequence[tuple[_JobKind, int, str]]) -> list[tuple[_JobKind, int, str]]:
+    """``todo`` in the order the workers take it: the parts expected to take longest first,
+    so that the last ones to finish are short and the workers end together (the longest
+    processing time rule). A streaming section (its learner fits 62,000 windows through the
+    bounce) before a group's set-ups, the lead curve last; within a kind the larger spin range,
+    then the larger noise, first (their fits take more iterations)."""
+    rank = {"stream": 0, "group": 1, "lead-curve": 2}
+
+    def expected(job: tuple[_JobKind, int, str]) -> tuple[int, float, float, int]:
+        kind, seed, name = job
+        group = parse_group(name)
+        return rank[kind], -group.spin_range, -float(sum(group.noise_mm)), seed
+
+    return sorted(todo, key=expected)
+
+
 def _run_job(
     kind: _JobKind,
     out: Path,
@@ -757,7 +773,7 @@ def _run_jobs(
         ) as pool:
             pending = {
                 pool.submit(_run_job, kind, out, seed, group, config, params, events)
-                for kind, seed, group in todo
+                for kind, seed, group in _longest_first(todo)
             }
             try:
                 while pending:
