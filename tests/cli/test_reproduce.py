@@ -58,6 +58,12 @@ def test_the_numbers_do_not_depend_on_the_worker_processes(study, tmp_path) -> N
     for key in ("results", "paper_setup", "streaming", "lead_curve", "seed_summary"):
         assert a[key] == b[key], key
     assert a["paired_tests"] == b["paired_tests"]
+    # The figures too: drawn in spawned processes with 2 jobs, in this one with 1.
+    pngs = sorted(p.name for p in (run_dir / "figures").glob("*.png"))
+    assert pngs == sorted(p.name for p in (serial / "figures").glob("*.png"))
+    assert len(pngs) == 4
+    for name in pngs:
+        assert (run_dir / "figures" / name).read_bytes() == (serial / "figures" / name).read_bytes()
 
 
 def test_results_json_schema(study) -> None:

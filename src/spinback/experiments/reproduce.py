@@ -892,8 +892,10 @@ def _run_study(
         if curve is not None:
             curves[group] = curve
     drawn = []
+    # Each figure is drawn where _draw_figures says, once its data are in hand.
+    to_draw: list[tuple[Callable[..., None], tuple[Any, ...], dict[str, Any]]] = []
     if curves:
-        figures.figure_training(curves, figures_dir / "training_reward.png")
+        to_draw.append((figures.figure_training, (curves, figures_dir / "training_reward.png"), {}))
         drawn.append("figures/training_reward.png")
     streaming: list[dict[str, Any]] = []
     stream_errors: dict[int, dict[str, dict[str, EpisodeErrors]]] = {}
@@ -912,19 +914,32 @@ def _run_study(
                     progress("stream", _label(group, seed, config), 1, 1)
     if config.lead_curve:
         lead_curve = _lead_curve(first_dir, config, params)
-        figures.figure_lead_curve(
-            lead_curve,
-            figures_dir / "lead_curve.png",
-            group=config.lead_curve_group,
-            limit_m=STREAM_LIMIT_MEDIAN_M.get(config.lead_curve_group),
+        to_draw.append(
+            (
+                figures.figure_lead_curve,
+                (lead_curve, figures_dir / "lead_curve.png"),
+                {
+                    "group": config.lead_curve_group,
+                    "limit_m": STREAM_LIMIT_MEDIAN_M.get(config.lead_curve_group),
+                },
+            )
         )
         drawn.append("figures/lead_curve.png")
     first_errors = {g: parts[config.seed][g]["spinback"].errors for g in config.groups}
-    figures.figure_errors(first_errors, figures_dir / "landing_and_net_errors.png", POLICIES)
-    figures.figure_spin_errors(
-        first_errors, figures_dir / "spin_errors.png", ("drl", "fit", "traditional")
-    )
+    to_draw += [
+        (
+            figures.figure_errors,
+            (first_errors, figures_dir / "landing_and_net_errors.png", POLICIES),
+            {},
+        ),
+        (
+            figures.figure_spin_errors,
+            (first_errors, figures_dir / "spin_errors.png", ("drl", "fit", "traditional")),
+            {},
+        ),
+    ]
     drawn += ["figures/landing_and_net_errors.png", "figures/spin_errors.png"]
+    _draw_figures(to_draw, jobs)
     summary = [row for setup in setups for row in seed_summary(results[setup], setup)]
     summary += seed_summary(streaming, "streaming")
     paired = _paired_tests(parts, config) + _stream_paired_tests(stream_errors, config)
@@ -967,6 +982,30 @@ def _run_study(
     )
     atomic_write_text(out / "report.md", report)
     return results["spinback"]
+
+
+def _draw_figures(
+    calls: Sequence[tuple[Callable[..., None], tuple[Any, ...], dict[str, Any]]], jobs: int
+) -> None:
+    """Draw the figures: ``function(*args, **kwargs)`` for each call, in up to ``jobs`` spawned
+    processes (each figure writes its own files; a 300-dpi page of 18 histograms takes several
+    seconds, which the study would otherwise spend on one core), or here with one job."""
+    if jobs <= 1 or len(calls) <= 1:
+        for function, args, kwargs in calls:
+            function(*args, **kwargs)
+        return
+    with ProcessPoolExecutor(
+        max_workers=min(jobs, len(calls)), mp_context=get_context("spawn")
+    ) as pool:
+        # The pages of histograms first: they take longest.
+        ordered = sorted(calls, key=lambda call: call[0].__name__ not in _LONG_FIGURES)
+        for future in [
+            pool.submit(function, *args, **kwargs) for function, args, kwargs in ordered
+        ]:
+            future.result()
+
+
+_LONG_FIGURES = ("figure_errors", "figure_spin_errors")
 
 
 def groups_from_names(names: Sequence[str] | None) -> tuple[str, ...]:
