@@ -20,6 +20,16 @@ def _tasks(group: str, n: int, seed: int, lead: float = 0.15):
     return sample_tasks(n, TaskConfig(group=group, lead=lead), np.random.default_rng(seed), PARAMS)
 
 
+def _estimate(req, cfg: FitConfig, engine: str, positions=None, times=None, stamped: bool = True):
+    """``estimate_hit_state`` of the request's frames (or ``positions``) with their stamps (or
+    ``times``; none when not ``stamped``)."""
+    positions = req.positions if positions is None else positions
+    times = (req.times if times is None else times) if stamped else None
+    return estimate_hit_state(
+        positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=times, engine=engine
+    )
+
+
 @pytest.mark.parametrize("engine", ENGINES)
 def test_noise_free_flight_through_the_bounce_is_recovered(engine: str) -> None:
     """Windows that hold the bounce and frames after it: the hit state to 1e-6."""
@@ -29,9 +39,7 @@ def test_noise_free_flight_through_the_bounce_is_recovered(engine: str) -> None:
     seen = t_last > tasks.serves.bounce_t + 0.03  # ≥ 3 frames after the bounce
     assert seen.sum() > 20
     cfg = FitConfig.for_group(300.0, (0.0, 0.0, 0.0), noise_floor=1e-7)
-    hit, fit = estimate_hit_state(
-        req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times, engine=engine
-    )
+    hit, fit = _estimate(req, cfg, engine)
     assert fit.ok.all()
     truth = tasks.hit
     np.testing.assert_allclose(hit.p[seen], truth.p[seen], atol=1e-6)
@@ -45,23 +53,13 @@ def test_stamps_on_the_grid_equal_the_padded_grid(engine: str) -> None:
     tasks = _tasks("100-1-1-3", 40, 2)
     req = tasks.request()
     cfg = FitConfig.for_group(100.0, (1.0, 1.0, 3.0))
-    a, _ = estimate_hit_state(
-        req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times, engine=engine
-    )
-    b, _ = estimate_hit_state(req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, engine=engine)
+    a, _ = _estimate(req, cfg, engine)
+    b, _ = _estimate(req, cfg, engine, stamped=False)
     np.testing.assert_allclose(a.p, b.p, atol=1e-9)
     np.testing.assert_allclose(a.w, b.w, atol=1e-6)
     # Shuffled columns with their stamps: still the same balls.
     perm = np.random.default_rng(0).permutation(req.positions.shape[1])
-    c, _ = estimate_hit_state(
-        req.positions[:, perm],
-        req.obs_dt,
-        req.y_hit,
-        PARAMS,
-        cfg,
-        times=req.times[:, perm],
-        engine=engine,
-    )
+    c, _ = _estimate(req, cfg, engine, req.positions[:, perm], req.times[:, perm])
     np.testing.assert_allclose(c.p, a.p, atol=1e-9)
 
 
@@ -71,9 +69,7 @@ def test_reported_uncertainty_matches_the_actual_error(engine: str) -> None:
     tasks = _tasks("100-2-2-5", 300, 3)
     req = tasks.request()
     cfg = FitConfig.for_group(100.0, (2.0, 2.0, 5.0))
-    hit, fit = estimate_hit_state(
-        req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times, engine=engine
-    )
+    hit, fit = _estimate(req, cfg, engine)
     ok = fit.ok
     assert ok.mean() > 0.99
     err = np.concatenate(
@@ -98,12 +94,8 @@ def test_gross_outliers_are_dropped(engine: str) -> None:
     bad = req.positions.copy()
     bad[:, 10] += [0.0, 0.0, 0.25]  # a tracking jump on one frame of every ball
     cfg = FitConfig.for_group(100.0, (1.0, 1.0, 3.0), outlier_sigma=5.0)
-    clean, _ = estimate_hit_state(
-        req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times, engine=engine
-    )
-    hit, fit = estimate_hit_state(
-        bad, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times, engine=engine
-    )
+    clean, _ = _estimate(req, cfg, engine)
+    hit, fit = _estimate(req, cfg, engine, bad)
     np.testing.assert_array_equal(fit.n_valid, np.isfinite(req.times).sum(axis=1) - 1)
     np.testing.assert_allclose(hit.p, clean.p, atol=2e-3)
 
@@ -119,9 +111,7 @@ def test_streaming_beats_the_paper_window(group: str, engine: str) -> None:
     errs = []
     for tasks in (stream, paper):
         req = tasks.request()
-        hit, _ = estimate_hit_state(
-            req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times, engine=engine
-        )
+        hit, _ = _estimate(req, cfg, engine)
         errs.append(np.median(np.linalg.norm(hit.p - tasks.hit.p, axis=1)))
     assert errs[0] < 0.3 * errs[1], errs
 
@@ -134,9 +124,7 @@ def test_a_net_the_camera_saw_the_ball_pass_does_not_stop_the_prediction(engine:
     tasks = _tasks("100-1-1-3", 1000, 0)
     req = tasks.request()
     cfg = FitConfig.for_group(100.0, (1.0, 1.0, 3.0))
-    hit, fit = estimate_hit_state(
-        req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times, engine=engine
-    )
+    hit, fit = _estimate(req, cfg, engine)
     assert fit.reached.mean() == 1.0
     np.testing.assert_allclose(hit.p[:, 1], req.y_hit)
 
@@ -150,12 +138,7 @@ def test_the_engines_agree(lead: float | None) -> None:
     tasks = _tasks("300-2-2-5", 300, 7, lead=lead)
     req = tasks.request()
     cfg = FitConfig.for_group(300.0, (2.0, 2.0, 5.0), outlier_sigma=5.0)
-    runs = [
-        estimate_hit_state(
-            req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times, engine=engine
-        )
-        for engine in ENGINES
-    ]
+    runs = [_estimate(req, cfg, engine) for engine in ENGINES]
     (a, fa), (b, fb) = runs
     np.testing.assert_array_equal(fa.ok, fb.ok)
     np.testing.assert_array_equal(fa.enough_points, fb.enough_points)
@@ -183,10 +166,7 @@ def test_the_compiled_engine_flags_what_it_cannot_fit() -> None:
     pos[0, 3:] = np.nan  # 3 frames: too few
     pos[1, ::2] = np.nan  # every other frame dropped
     cfg = FitConfig.for_group(100.0, (1.0, 1.0, 3.0))
-    (a, fa), (b, fb) = (
-        estimate_hit_state(pos, req.obs_dt, req.y_hit, PARAMS, cfg, times=times, engine=e)
-        for e in ENGINES
-    )
+    (a, fa), (b, fb) = (_estimate(req, cfg, e, pos, times) for e in ENGINES)
     assert not fb.enough_points[0] and not fb.ok[0]
     np.testing.assert_array_equal(fa.ok, fb.ok)
     np.testing.assert_array_equal(fa.n_valid, fb.n_valid)
@@ -194,7 +174,7 @@ def test_the_compiled_engine_flags_what_it_cannot_fit() -> None:
     np.testing.assert_allclose(b.p[1:], a.p[1:], atol=1e-6)
     assert np.all(np.isfinite(b.p)) and np.all(np.isfinite(fb.covariance))
     with pytest.raises(ValueError, match="'fortran'"):
-        estimate_hit_state(pos, req.obs_dt, req.y_hit, PARAMS, cfg, times=times, engine="fortran")
+        _estimate(req, cfg, "fortran", pos, times)
 
 
 def test_the_compiled_engine_gives_the_same_numbers_on_any_number_of_threads() -> None:
@@ -210,12 +190,7 @@ def test_the_compiled_engine_gives_the_same_numbers_on_any_number_of_threads() -
     try:
         for threads in (1, 2):
             numba.set_num_threads(threads)
-            runs.append(
-                estimate_hit_state(
-                    req.positions, req.obs_dt, req.y_hit, PARAMS, cfg, times=req.times,
-                    engine="compiled",
-                )
-            )  # fmt: skip
+            runs.append(_estimate(req, cfg, "compiled"))
     finally:
         numba.set_num_threads(previous)
     (a, fa), (b, fb) = runs

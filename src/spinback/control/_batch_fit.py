@@ -214,7 +214,7 @@ def _one(frames, n, cf, c_fit, c_hit, b, pre, start, trial, multi_start):
             for j in range(9):
                 theta[j] = trial[j]
         iters += max(done, more)
-        cost, ready = math.nan, False
+        ready = False  # the winner's Jacobian is not the last one flown
     _, conv, status, cov_ok, more = _decide(
         frames,
         used,

@@ -657,6 +657,13 @@ def fit_settings(fit, params, obs_dt, iterations):
     return cf
 
 
+def record_length(cf, t_last):
+    """Grid points the flight buffers hold for fits under ``cf`` (``fit_settings``) over
+    frames up to ``t_last`` s: the longer of those frames and the flight to the hitting
+    plane, at the model's step, plus the ends."""
+    return max(int(cf[CF_HIT_STEPS]), math.ceil(t_last / cf[CF_DT])) + 4
+
+
 @_jit
 def _initial_guess(frames, used, span, cf, theta, sc):
     """θ from a quadratic fit in t per axis, with the spin that explains its curvature

@@ -453,9 +453,8 @@ class _Compiled:
     def __init__(self, params: BallParams, config: ControllerConfig) -> None:
         fit = config.fit
         table = _table(config.table)
-        dt = config.camera_interval / fit.substeps
-        self.dt = dt
         cf = rt.fit_settings(fit, params, config.camera_interval, config.decision_iterations)
+        self.dt = float(cf[rt.CF_DT])  # s, the model's step
         cf[rt.CF_GATE] = config.gate
         cf[rt.CF_GATE_FLOOR] = config.gate_floor
         self.cf = cf
@@ -480,8 +479,8 @@ class _Compiled:
         cp[rt.CP_TARGET : rt.CP_TARGET + 2] = config.target
         cp[rt.CP_NET] = config.net_height
         self.cp = cp
-        # Grid points of the longest model flight: 2 s of frames at dt, plus the ends.
-        self.record = math.ceil(rt.HIT_T_MAX / dt) + 4
+        # Grid points of the longest model flight: frames over at most HIT_T_MAX s.
+        self.record = rt.record_length(cf, rt.HIT_T_MAX)
 
 
 _WARM = False

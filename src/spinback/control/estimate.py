@@ -1218,7 +1218,7 @@ def _estimate_compiled(
     c_fit = flight_constants(params, _fit_table(table), 1e9, 1.0)
     c_hit = flight_constants(params, table, y_hit, 1.0)
     t_last = float(frames[:, :, 3].max(initial=0.0))
-    record = max(int(cf[rt.CF_HIT_STEPS]), math.ceil(t_last / cf[rt.CF_DT])) + 4
+    record = rt.record_length(cf, t_last)
     theta = np.zeros((n, 9))
     covariance = np.zeros((n, 9, 9))
     out = np.zeros((n, rt.OUT_SIZE))

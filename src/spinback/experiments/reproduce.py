@@ -892,10 +892,11 @@ def _run_study(
         if curve is not None:
             curves[group] = curve
     drawn = []
-    # Each figure is drawn where _draw_figures says, once its data are in hand.
-    to_draw: list[tuple[Callable[..., None], tuple[Any, ...], dict[str, Any]]] = []
+    to_draw: list[partial[None]] = []  # drawn together at the end (_draw_figures)
     if curves:
-        to_draw.append((figures.figure_training, (curves, figures_dir / "training_reward.png"), {}))
+        to_draw.append(
+            partial(figures.figure_training, curves, figures_dir / "training_reward.png")
+        )
         drawn.append("figures/training_reward.png")
     streaming: list[dict[str, Any]] = []
     stream_errors: dict[int, dict[str, dict[str, EpisodeErrors]]] = {}
@@ -915,27 +916,26 @@ def _run_study(
     if config.lead_curve:
         lead_curve = _lead_curve(first_dir, config, params)
         to_draw.append(
-            (
+            partial(
                 figures.figure_lead_curve,
-                (lead_curve, figures_dir / "lead_curve.png"),
-                {
-                    "group": config.lead_curve_group,
-                    "limit_m": STREAM_LIMIT_MEDIAN_M.get(config.lead_curve_group),
-                },
+                lead_curve,
+                figures_dir / "lead_curve.png",
+                group=config.lead_curve_group,
+                limit_m=STREAM_LIMIT_MEDIAN_M.get(config.lead_curve_group),
             )
         )
         drawn.append("figures/lead_curve.png")
     first_errors = {g: parts[config.seed][g]["spinback"].errors for g in config.groups}
-    to_draw += [
-        (
+    spin_policies = ("drl", "fit", "traditional")
+    to_draw[:0] = [  # the pages of histograms first: they take longest
+        partial(
             figures.figure_errors,
-            (first_errors, figures_dir / "landing_and_net_errors.png", POLICIES),
-            {},
+            first_errors,
+            figures_dir / "landing_and_net_errors.png",
+            POLICIES,
         ),
-        (
-            figures.figure_spin_errors,
-            (first_errors, figures_dir / "spin_errors.png", ("drl", "fit", "traditional")),
-            {},
+        partial(
+            figures.figure_spin_errors, first_errors, figures_dir / "spin_errors.png", spin_policies
         ),
     ]
     drawn += ["figures/landing_and_net_errors.png", "figures/spin_errors.png"]
@@ -984,28 +984,18 @@ def _run_study(
     return results["spinback"]
 
 
-def _draw_figures(
-    calls: Sequence[tuple[Callable[..., None], tuple[Any, ...], dict[str, Any]]], jobs: int
-) -> None:
-    """Draw the figures: ``function(*args, **kwargs)`` for each call, in up to ``jobs`` spawned
-    processes (each figure writes its own files; a 300-dpi page of 18 histograms takes several
-    seconds, which the study would otherwise spend on one core), or here with one job."""
+def _draw_figures(calls: Sequence[partial[None]], jobs: int) -> None:
+    """Draw the figures, each call in turn, in up to ``jobs`` spawned processes (each figure
+    writes its own files; a 300-dpi page of 18 histograms takes several seconds, which the
+    study would otherwise spend on one core), or here with one job."""
     if jobs <= 1 or len(calls) <= 1:
-        for function, args, kwargs in calls:
-            function(*args, **kwargs)
+        for call in calls:
+            call()
         return
-    with ProcessPoolExecutor(
-        max_workers=min(jobs, len(calls)), mp_context=get_context("spawn")
-    ) as pool:
-        # The pages of histograms first: they take longest.
-        ordered = sorted(calls, key=lambda call: call[0].__name__ not in _LONG_FIGURES)
-        for future in [
-            pool.submit(function, *args, **kwargs) for function, args, kwargs in ordered
-        ]:
+    context = get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(jobs, len(calls)), mp_context=context) as pool:
+        for future in [pool.submit(call) for call in calls]:
             future.result()
-
-
-_LONG_FIGURES = ("figure_errors", "figure_spin_errors")
 
 
 def groups_from_names(names: Sequence[str] | None) -> tuple[str, ...]:

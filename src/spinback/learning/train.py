@@ -537,7 +537,8 @@ class _EpisodeChunks:
     """The agent's episodes, their balls drawn :data:`EPISODE_CHUNK` at a time, each chunk from
     its own generator (child ``c`` of the episodes stream), so episode k's ball is the same
     however the run was interrupted and resumed; each batch encoded as it is asked for (or
-    read from an :class:`EpisodeStore` that holds it)."""
+    read from an :class:`EpisodeStore` that holds it), or ahead of that in ``pool``'s thread
+    (:meth:`ahead`)."""
 
     def __init__(
         self,
@@ -547,16 +548,33 @@ class _EpisodeChunks:
         stream: np.random.SeedSequence,
         encoder: TrajectoryEncoder,
         store: EpisodeStore | None = None,
+        pool: ThreadPoolExecutor | None = None,
     ) -> None:
         self.config, self.task, self.params, self.stream = config, task, params, stream
-        self.encoder, self.store = encoder, store
+        self.encoder, self.store, self.pool = encoder, store, pool
         self.size = config.episodes_per_batch * max(1, EPISODE_CHUNK // config.episodes_per_batch)
         self._chunk: tuple[int, TaskBatch] | None = None  # the last chunk drawn
+        self._ahead: tuple[int, Future[tuple[TaskBatch, Encoded]]] | None = None
         if store is not None:
             store.use(_episodes_key(config, params, encoder))
 
+    def ahead(self, start: int) -> None:
+        """Start drawing and encoding the batch that begins at episode ``start`` in the pool's
+        thread (nothing without a pool, or past the last episode). Called after a batch's
+        play, whose plans fly numba's parallel kernels: its work-queue layer takes one
+        launching thread at a time."""
+        if self.pool is not None and start < self.config.episodes:
+            n = min(self.config.episodes_per_batch, self.config.episodes - start)
+            self._ahead = (start, self.pool.submit(self._make, start, n))
+
     def batch(self, start: int, n: int) -> tuple[TaskBatch, Encoded]:
         """Episodes start … start + n − 1 (within one chunk) and their encodings."""
+        ahead, self._ahead = self._ahead, None
+        if ahead is not None and ahead[0] == start:
+            return ahead[1].result()
+        return self._make(start, n)
+
+    def _make(self, start: int, n: int) -> tuple[TaskBatch, Encoded]:
         kept = self.store.get(start, n) if self.store is not None else None
         if kept is not None:
             return kept
@@ -674,17 +692,16 @@ def train(
     out_dir = Path(out_dir)
     check_output_folder(out_dir, "the run folder")
     created = not out_dir.exists()
-    with folder_lock(out_dir), torch_threads(config.torch_threads):
+    prefetch = _spare_core() if prefetch is None else prefetch
+    with (
+        folder_lock(out_dir),
+        torch_threads(config.torch_threads),
+        ThreadPoolExecutor(1, "prefetch") if prefetch else nullcontext() as pool,
+    ):
         remove_stale_temporaries(out_dir)
         try:
             return _train(
-                config,
-                out_dir,
-                params or BallParams(),
-                progress,
-                encoder_from,
-                episodes,
-                _spare_core() if prefetch is None else prefetch,
+                config, out_dir, params or BallParams(), progress, encoder_from, episodes, pool
             )
         except Exception:
             if created and not _has_progress(out_dir):
@@ -699,7 +716,7 @@ def _train(
     progress: Progress | None,
     encoder_from: str | Path | None,
     store: EpisodeStore | None,
-    prefetch: bool,
+    pool: ThreadPoolExecutor | None,
 ) -> TrainResult:
     _prepare(out_dir, config, params)
     result_path = out_dir / "result.json"
@@ -719,7 +736,7 @@ def _train(
     agent = Agent(encoder.state_size, config, _torch_generator(streams["agent_init"]))
     buffer = ReplayBuffer(config.buffer_size, encoder.state_size)
     rngs = {k: np.random.default_rng(streams[k]) for k in ("exploration", "replay")}
-    episodes = _EpisodeChunks(config, task, params, streams["episodes"], encoder, store)
+    episodes = _EpisodeChunks(config, task, params, streams["episodes"], encoder, store, pool)
     state = _Progress(0, np.zeros(0), np.zeros(0, dtype=bool), [])
     ckpt_path, log_path = out_dir / _CHECKPOINT, out_dir / "log.csv"
     if ckpt_path.exists():
@@ -764,76 +781,62 @@ def _train(
             },
         )
 
-    def batch_size(start: int) -> int:
-        return min(config.episodes_per_batch, config.episodes - start)
-
     t_loop = time.perf_counter()
-    with ThreadPoolExecutor(1, "prefetch") if prefetch else nullcontext() as pool:
-        ahead: Future[tuple[TaskBatch, Encoded]] | None = None  # the next batch, in the pool
-        while state.episodes < config.episodes:
-            n = batch_size(state.episodes)
-            batch = episodes.batch(state.episodes, n) if ahead is None else ahead.result()
-            states, actions, rewards, success = _play_batch(
-                config=config,
-                params=params,
-                agent=agent,
-                state=state,
-                batch=batch,
-                rng_explore=rngs["exploration"],
-            )
-            buffer.add(states, actions, rewards)
-            noise = _noise(config, state.episodes)
-            state.episodes += n
-            ahead = None
-            if pool is not None and state.episodes < config.episodes:
-                # Submitted after the play, whose plans fly numba's parallel kernels: its
-                # work-queue layer takes one launching thread at a time.
-                ahead = pool.submit(episodes.batch, state.episodes, batch_size(state.episodes))
-            state.recent_rewards = np.concatenate([state.recent_rewards, rewards])[
-                -config.log_window :
-            ]
-            state.recent_success = np.concatenate([state.recent_success, success])[
-                -config.log_window :
-            ]
+    while state.episodes < config.episodes:
+        n = min(config.episodes_per_batch, config.episodes - state.episodes)
+        states, actions, rewards, success = _play_batch(
+            config=config,
+            params=params,
+            agent=agent,
+            state=state,
+            batch=episodes.batch(state.episodes, n),
+            rng_explore=rngs["exploration"],
+        )
+        buffer.add(states, actions, rewards)
+        noise = _noise(config, state.episodes)
+        state.episodes += n
+        episodes.ahead(state.episodes)  # drawn and encoded during the updates that follow
+        state.recent_rewards = np.concatenate([state.recent_rewards, rewards])[-config.log_window :]
+        state.recent_success = np.concatenate([state.recent_success, success])[-config.log_window :]
 
-            n_updates = round(config.updates_per_batch * n / config.episodes_per_batch)
-            critic_losses, actor_qs = [], []
-            if buffer.size >= config.batch_size:
-                _pin_threads(config)
-                for _ in range(n_updates):
-                    info = agent.update(buffer, rngs["replay"])
-                    critic_losses.append(info["critic_loss"])
-                    if "actor_q" in info:
-                        actor_qs.append(info["actor_q"])
-            row = [
-                float(state.episodes),
-                float(rewards.mean()),
-                float(state.recent_rewards.mean()),
-                float(success.mean()),
-                float(state.recent_success.mean()),
-                float(np.mean(critic_losses)) if critic_losses else float("nan"),
-                float(np.mean(actor_qs)) if actor_qs else float("nan"),
-                float(noise),
-            ]
-            state.log.append(row)
-            with log_path.open("a", encoding="utf-8") as handle:
-                handle.write(",".join(_fmt(row)) + "\n")
-            if writer is not None:  # pragma: no cover - tensorboard is not installed here
-                for name, value in zip(LOG_COLUMNS[1:], row[1:], strict=True):
-                    writer.add_scalar(name, value, state.episodes)
-            previous = state.episodes - n
-            if (
-                state.episodes // config.checkpoint_every > previous // config.checkpoint_every
-                or state.episodes == config.episodes
-            ):
-                checkpoint()
-            if progress is not None:
-                progress(
-                    "agent",
-                    state.episodes,
-                    config.episodes,
-                    {"moving_reward": row[2], "moving_success": row[4]},
-                )
+        n_updates = round(config.updates_per_batch * n / config.episodes_per_batch)
+        critic_losses, actor_qs = [], []
+        if buffer.size >= config.batch_size:
+            _pin_threads(config)
+            for _ in range(n_updates):
+                info = agent.update(buffer, rngs["replay"])
+                critic_losses.append(info["critic_loss"])
+                if "actor_q" in info:
+                    actor_qs.append(info["actor_q"])
+        row = [
+            float(state.episodes),
+            float(rewards.mean()),
+            float(state.recent_rewards.mean()),
+            float(success.mean()),
+            float(state.recent_success.mean()),
+            float(np.mean(critic_losses)) if critic_losses else float("nan"),
+            float(np.mean(actor_qs)) if actor_qs else float("nan"),
+            float(noise),
+        ]
+        state.log.append(row)
+        with log_path.open("a", encoding="utf-8") as handle:
+            handle.write(",".join(_fmt(row)) + "\n")
+        if writer is not None:  # pragma: no cover - tensorboard is not installed here
+            for name, value in zip(LOG_COLUMNS[1:], row[1:], strict=True):
+                writer.add_scalar(name, value, state.episodes)
+        previous = state.episodes - n
+        if (
+            state.episodes // config.checkpoint_every > previous // config.checkpoint_every
+            or state.episodes == config.episodes
+        ):
+            checkpoint()
+        if progress is not None:
+            progress(
+                "agent",
+                state.episodes,
+                config.episodes,
+                {"moving_reward": row[2], "moving_success": row[4]},
+            )
     if writer is not None:  # pragma: no cover
         writer.close()
     t_agent = time.perf_counter() - t_loop
