@@ -186,7 +186,14 @@ def test_streaming_section_is_the_results(study) -> None:
         (g, p) for g in ("100-0-0-0", "300-1-1-3") for p in ("drl", "stream-fit", "oracle")
     }
     assert all(r["lead_s"] == 0.15 and r["episodes"] == 60 for r in stream)
-    tables = _tables((run_dir / "report.md").read_text())
+    # The streaming learner trains half the study's 200 episodes (StudyConfig.stream_episodes).
+    assert data["run"]["stream_episodes"] == 100
+    for group in ("100-0-0-0", "300-1-1-3"):
+        log = run_dir / "seed-0" / "groups" / group / "stream" / "train" / "log.csv"
+        assert log.read_text().splitlines()[-1].split(",")[0] == "100"
+    report = (run_dir / "report.md").read_text()
+    assert "The streaming drl trained for 100 episodes on this window." in report
+    tables = _tables(report)
     rows = {(r["group"], r["policy"]): r for r in _table(tables, "Streaming")}
     for r in stream:
         cell = rows[r["group"], r["policy"]]

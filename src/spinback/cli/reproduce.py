@@ -99,6 +99,14 @@ def main(
             "the ball reaches the hitting plane.",
         ),
     ] = 0.15,
+    stream_episodes: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help="Training episodes of the streaming section's learner (default: half of "
+            "--episodes, 25,000 at 50,000; its reward is flat after 5,000).",
+        ),
+    ] = None,
     streaming: Annotated[
         bool,
         typer.Option(
@@ -137,6 +145,7 @@ def main(
             with_sb3=with_sb3,
             train_overrides=overrides,
             stream_lead=lead if streaming else None,
+            stream_episodes=stream_episodes,
             lead_curve=StudyConfig.lead_curve if streaming else (),
         )
     except ValueError as exc:

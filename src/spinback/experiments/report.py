@@ -127,9 +127,11 @@ def _streaming_lines(
     streaming: Sequence[Mapping[str, Any]],
     lead_curve: Sequence[Mapping[str, Any]],
     tests: Sequence[Mapping[str, Any]] = (),
+    stream_episodes: int | None = None,
 ) -> list[str]:
     """The streaming section: each policy on the test balls seen until the decision (one
-    seed's), its paired tests, the lead curve."""
+    seed's), its paired tests, the lead curve; ``stream_episodes`` the streaming learner's
+    training episodes (None: not said)."""
     if not streaming:
         return []
     lead = streaming[0]["lead_s"]
@@ -144,7 +146,12 @@ def _streaming_lines(
         "the group's noise) from the serve until the ball is "
         f"{1e3 * lead:.0f} ms from the hitting plane, bounce included where it comes "
         "earlier. Median landing error over all test balls, a failed return counted as a "
-        "miss; the limit is the estimation limit's median (docs/limits.md).",
+        "miss; the limit is the estimation limit's median (docs/limits.md)."
+        + (
+            f" The streaming drl trained for {stream_episodes:,} episodes on this window."
+            if stream_episodes
+            else ""
+        ),
         "",
         "| group | policy | η | median landing error, mm | within 0.1 / 0.2 m | "
         "landing std x / y, mm | net std, mm | spin std x / y / z, rad/s | limit, mm |",
@@ -458,7 +465,7 @@ def markdown_report(
         figures: figure file names relative to the report (``figures/...png``).
         run: how the run was made: ``command``, ``seed``, ``wall_time_s``, ``machine``,
             ``episodes``, ``test_episodes``, ``versions`` (and optional ``training_time_s``:
-            group → seconds, ``streaming_time_s``).
+            group → seconds, ``streaming_time_s``, ``stream_episodes``).
         streaming: the streaming section's results objects of the tables' seed (none: no
             section); its mean ± interval over the seeds is in ``seed_summary``.
         lead_curve: ``stream-fit``'s results objects at each lead of the curve.
@@ -558,7 +565,9 @@ def markdown_report(
         lines.append(f"| {g} | " + " | ".join(cells) + f" | {_limit(WINDOW_LIMIT_MEDIAN_M, g)} |")
     lines += _seed_lines(seed_summary, run)
     lines += _paper_setup_lines(seed_summary, paired_tests, run)
-    lines += _streaming_lines(streaming, lead_curve, paired_tests)
+    lines += _streaming_lines(
+        streaming, lead_curve, paired_tests, stream_episodes=run.get("stream_episodes")
+    )
     lines += ["", "## Figures", ""]
     lines += [f"![{Path(f).stem}]({f})" for f in figures]
     lines += ["", "## How this run was made", ""]

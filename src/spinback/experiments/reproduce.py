@@ -167,6 +167,11 @@ class StudyConfig:
         stream_lead: s, the streaming section's decision lead: every policy of
             :data:`STREAM_POLICIES` strokes the same test balls seen until ``stream_lead``
             before they reach the hitting plane; None leaves the section out.
+        stream_episodes: training episodes of the streaming section's learner (None: half
+            of ``episodes``, 25,000 at the paper's 50,000; its encoder pre-training is then
+            that of a run of this length, see :meth:`train_config`). Its reward is flat from
+            the first 5,000 episodes on, and on the tuning seed 25,000 episodes land where
+            50,000 do (docs/learning.md, "The streaming learner's budget").
         lead_curve: s, the leads of the lead curve (empty: none).
         lead_curve_group: the group of the lead curve.
         lead_curve_episodes: test balls per lead of the curve (None: 300, or
@@ -179,6 +184,7 @@ class StudyConfig:
     seed: int = 0
     train_overrides: Mapping[str, Any] = field(default_factory=dict)
     stream_lead: float | None = 0.15
+    stream_episodes: int | None = None
     lead_curve: tuple[float, ...] = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4)
     lead_curve_group: str = "100-2-2-5"
     lead_curve_episodes: int | None = None
@@ -192,6 +198,9 @@ class StudyConfig:
             raise ValueError("StudyConfig.groups must name at least one group")
         object.__setattr__(self, "groups", tuple(parse_group(g).name for g in self.groups))
         check_integers(self, ("episodes", "test_episodes"))
+        if self.stream_episodes is None:
+            object.__setattr__(self, "stream_episodes", max(1, self.episodes // 2))
+        check_integers(self, ("stream_episodes",))
         check_integers(self, ("seed",), minimum=0)
         seeds = tuple(self.seeds)
         for s in seeds:
@@ -249,16 +258,17 @@ class StudyConfig:
 
         ``encoder="physics"`` is spinback's learner (its defaults, ``TrainConfig()``),
         ``"paper"`` the paper's variant with its own sizes (``TrainConfig.paper()``); ``lead``
-        a streaming window (the streaming section's learner). A study shorter than the paper's
-        50,000 episodes is a quick look: the encoder pre-training and the agent's warm-up
-        shrink in proportion (fraction episodes / 50,000, with floors), unless
-        ``train_overrides`` sets them.
+        a streaming window (the streaming section's learner, ``stream_episodes`` episodes;
+        the others train ``episodes``). A run shorter than the paper's 50,000 episodes
+        pre-trains its encoder and warms up its agent in proportion (fraction episodes /
+        50,000, with floors), unless ``train_overrides`` sets them.
         """
         from spinback.learning.config import PAPER_SETTINGS, TrainConfig  # torch: only here
 
         preset = dict(PAPER_SETTINGS) if encoder == "paper" else {"encoder": encoder}
         default = TrainConfig.from_dict(preset)
-        scale = min(1.0, self.episodes / default.episodes)
+        episodes = self.episodes if lead is None else int(self.stream_episodes or 0)
+        scale = min(1.0, episodes / default.episodes)
         scaled = {
             "encoder_samples": max(2_000, round(default.encoder_samples * scale)),
             "encoder_holdout": max(200, round(default.encoder_holdout * scale)),
@@ -272,7 +282,7 @@ class StudyConfig:
                 **(scaled if scale < 1.0 else {}),
                 **self.train_overrides,
                 "group": group,
-                "episodes": self.episodes,
+                "episodes": episodes,
                 "seed": self.seed if seed is None else seed,
                 **({} if lead is None else {"lead": lead}),
             }
@@ -703,18 +713,33 @@ def _jobs(out: Path, config: StudyConfig) -> list[tuple[_JobKind, int, str]]:
     return todo
 
 
-def _longest_first(todo: Sequence[tuple[_JobKind, int, str]]) -> list[tuple[_JobKind, int, str]]:
+#: CPU seconds per training episode of a study's parts, from a 2-worker ``make reproduce``
+#: (docs/performance.md): spinback's set-up's learner (its evaluation included), the paper's
+#: set-up's learner on those episodes, the streaming learner (its fits through the bounce).
+_SECONDS_PER_EPISODE = {"group": 1.2e-3, "paper": 0.4e-3, "stream": 1.7e-3}
+
+
+def _longest_first(
+    todo: Sequence[tuple[_JobKind, int, str]], config: StudyConfig
+) -> list[tuple[_JobKind, int, str]]:
     """``todo`` in the order the workers take it: the parts expected to take longest first,
     so that the last ones to finish are short and the workers end together (the longest
-    processing time rule). A streaming section (its learner fits 62,000 windows through the
-    bounce) before a group's set-ups, the lead curve last; within a kind the larger spin range,
-    then the larger noise, first (their fits take more iterations)."""
-    rank = {"stream": 0, "group": 1, "lead-curve": 2}
+    processing time rule). A part's expected time is its episodes times its kind's
+    :data:`_SECONDS_PER_EPISODE`, the lead curve last; within equal times the larger spin
+    range, then the larger noise, first (their fits take more iterations)."""
+    per_group = _SECONDS_PER_EPISODE["group"] + (
+        _SECONDS_PER_EPISODE["paper"] if config.paper_setup else 0.0
+    )
+    seconds = {
+        "group": config.episodes * per_group,
+        "stream": int(config.stream_episodes or 0) * _SECONDS_PER_EPISODE["stream"],
+        "lead-curve": 0.0,
+    }
 
-    def expected(job: tuple[_JobKind, int, str]) -> tuple[int, float, float, int]:
+    def expected(job: tuple[_JobKind, int, str]) -> tuple[float, float, float, int]:
         kind, seed, name = job
         group = parse_group(name)
-        return rank[kind], -group.spin_range, -float(sum(group.noise_mm)), seed
+        return -seconds[kind], -group.spin_range, -float(sum(group.noise_mm)), seed
 
     return sorted(todo, key=expected)
 
@@ -773,7 +798,7 @@ def _run_jobs(
         ) as pool:
             pending = {
                 pool.submit(_run_job, kind, out, seed, group, config, params, events)
-                for kind, seed, group in _longest_first(todo)
+                for kind, seed, group in _longest_first(todo, config)
             }
             try:
                 while pending:
@@ -955,6 +980,7 @@ def _run_study(
         "paper_setup_training_time_s": training_time.get("paper"),
         "streaming_time_s": stream_time,
         "stream_lead_s": config.stream_lead,
+        "stream_episodes": config.stream_episodes if config.stream_lead is not None else None,
         "setups": _setups(parts, config),
         "machine": machine_description(),
         "versions": software_versions(),
