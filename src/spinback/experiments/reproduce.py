@@ -241,6 +241,13 @@ class StudyConfig:
             object.__setattr__(self, "lead_curve_episodes", min(300, self.test_episodes))
         check_integers(self, ("lead_curve_episodes",))
 
+    def training_episodes(self, lead: float | None = None) -> int:
+        """Training episodes of a learner: ``episodes``, or with a streaming ``lead`` the
+        streaming section's ``stream_episodes`` (set by ``__post_init__`` when None)."""
+        if lead is None or self.stream_episodes is None:
+            return self.episodes
+        return self.stream_episodes
+
     @property
     def run_seeds(self) -> tuple[int, ...]:
         """The study's seeds, in order: ``seeds``, or ``(seed,)``."""
@@ -267,7 +274,7 @@ class StudyConfig:
 
         preset = dict(PAPER_SETTINGS) if encoder == "paper" else {"encoder": encoder}
         default = TrainConfig.from_dict(preset)
-        episodes = self.episodes if lead is None else int(self.stream_episodes or 0)
+        episodes = self.training_episodes(lead)
         scale = min(1.0, episodes / default.episodes)
         scaled = {
             "encoder_samples": max(2_000, round(default.encoder_samples * scale)),
@@ -731,8 +738,8 @@ def _longest_first(
         _SECONDS_PER_EPISODE["paper"] if config.paper_setup else 0.0
     )
     seconds = {
-        "group": config.episodes * per_group,
-        "stream": int(config.stream_episodes or 0) * _SECONDS_PER_EPISODE["stream"],
+        "group": config.training_episodes() * per_group,
+        "stream": config.training_episodes(config.stream_lead) * _SECONDS_PER_EPISODE["stream"],
         "lead-curve": 0.0,
     }
 
