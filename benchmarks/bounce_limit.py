@@ -16,9 +16,16 @@ same computation as docs/limits.md, on the shipped recordings:
   differences, the Fisher information I = JᵀJ/σ² plus the spin prior diag(1/σ_ω²), and the
   bounce's covariance A I⁻¹ Aᵀ;
 * the median (and p95) radial error of the pooled Gaussians (4,000 draws per recording), for
-  two priors: the class's own (the class is in the calibration) and the set's pooled one (the
+  three priors: the class's own (the class is in the calibration), the set's pooled one (the
   class is held out: an optimistic floor, since a held-out class's spins still enter this
-  pooled prior's spread, and its mean is not shifted away from them).
+  pooled prior's spread, and its mean is not shifted away from them), and the generic one of a
+  recording from another data set (the cross-set splits:
+  :data:`spinback.calibrate.protocol.TRANSFER_SPIN_RANGE`);
+* and, since a prior that is not centred on a recording's spin biases its estimate, the same
+  at each recording's own fitted spin: the linearised MAP estimate's bounce error has the mean
+  A (I + P)⁻¹ P (μ − θ) (P: the prior's precision, μ its mean) and the covariance
+  A (I + P)⁻¹ I (I + P)⁻¹ Aᵀ. The first form averages over spins spread as the prior; this one
+  holds for the recorded balls' spins (their pre-bounce fits' estimates).
 
 It also prints the median RMS residual of the pre-bounce fits, an upper estimate of the
 samples' noise per axis to give ``--noise-mm``. The figures are a floor set by the noise and
@@ -33,7 +40,7 @@ import argparse
 import numpy as np
 
 from spinback.calibrate import calibrate, load_datasets
-from spinback.calibrate.protocol import calibration_spin_prior
+from spinback.calibrate.protocol import calibration_spin_prior, transfer_spin_prior
 from spinback.control.estimate import RECORDED_TABLE, fit_flight_state, positions_at
 from spinback.data import Trajectory, drop_gross_outliers, find_bounces
 from spinback.physics import BallParams, FlightStatus, fly
@@ -59,9 +66,11 @@ def _differences(values: np.ndarray) -> np.ndarray:
 
 def _bounce_covariances(
     tr: Trajectory, params: BallParams, points: int, noise: float, priors: dict
-) -> tuple[list[np.ndarray], float] | None:
-    """The bounce's (2, 2) covariance under the class's prior and under the pooled one, and
-    the RMS residual (m, per axis) of the state fitted to the samples before the bounce."""
+) -> tuple[list[tuple[np.ndarray, np.ndarray, np.ndarray]], float] | None:
+    """Under the class's prior, the pooled one and the generic one of another data set's
+    recordings: the bounce's (2, 2) posterior covariance, and the (2,) mean and (2, 2)
+    covariance of its MAP error at the recording's fitted spin (module docstring); and the RMS
+    residual (m, per axis) of the state fitted to the samples before the bounce."""
     bounces = find_bounces(tr.t, tr.positions, contact_z=params.r)
     if not bounces:
         return None
@@ -87,11 +96,22 @@ def _bounce_covariances(
     a = _differences(land.p[:, :2])  # (2, 9)
     info = jac.T @ jac / noise**2
     out = []
-    for _, sigma in (own, priors[None]):
+    for mean, sigma in (own, priors[None], transfer_spin_prior()[None]):
         prior = np.zeros((9, 9))
         prior[6:, 6:] = np.diag(1.0 / np.asarray(sigma, dtype=float) ** 2)
-        out.append(a @ np.linalg.inv(info + prior) @ a.T)
+        h = np.linalg.inv(info + prior)
+        offset = np.concatenate([theta[:6], np.asarray(mean, dtype=float)]) - theta
+        out.append((a @ h @ a.T, a @ h @ prior @ offset, a @ h @ info @ h @ a.T))
     return out, float(fit.rms)
+
+
+def _radial_draws(
+    rng: np.random.Generator, gaussians: list[tuple[np.ndarray, np.ndarray]]
+) -> np.ndarray:
+    """m, |e| of 4,000 draws of e ~ N(mean, cov) per (mean (2,), cov (2, 2)), pooled."""
+    return np.concatenate(
+        [np.linalg.norm(rng.multivariate_normal(m, c, 4000), axis=1) for m, c in gaussians]
+    )
 
 
 def main() -> None:
@@ -111,17 +131,16 @@ def main() -> None:
         kept = [c[0] for c in covs if c is not None]
         rms = np.median([c[1] for c in covs if c is not None])
         print(f"{name}: the pre-bounce fits' residual, median RMS per axis {1e3 * rms:.2f} mm")
-        for k, prior in enumerate(("the class's own", "the pooled (class held out)")):
-            draws = np.concatenate(
-                [
-                    np.linalg.norm(rng.multivariate_normal(np.zeros(2), c[k], 4000), axis=1)
-                    for c in kept
-                ]
-            )
+        kinds = ("the class's own", "the pooled (class held out)", "the generic (cross-set)")
+        for k, prior in enumerate(kinds):
+            spread = _radial_draws(rng, [(np.zeros(2), c[k][0]) for c in kept])
+            at_own = _radial_draws(rng, [(c[k][1], c[k][2]) for c in kept])
             print(
                 f"{name}: {len(kept)} recordings, {args.points} samples, σ = {args.noise_mm:g} mm, "
-                f"spin prior {prior}: median {1e3 * np.median(draws):.1f} mm, "
-                f"p95 {1e3 * np.percentile(draws, 95):.1f} mm"
+                f"spin prior {prior}: median {1e3 * np.median(spread):.1f} mm, "
+                f"p95 {1e3 * np.percentile(spread, 95):.1f} mm; at the recordings' spins: "
+                f"median {1e3 * np.median(at_own):.1f} mm, "
+                f"p95 {1e3 * np.percentile(at_own, 95):.1f} mm"
             )
 
 

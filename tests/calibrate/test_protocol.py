@@ -137,3 +137,54 @@ def test_tables_and_json(report) -> None:
     doc = json.loads(json.dumps(rep.to_dict()))
     assert doc["choices"]["lab: later half"]["chosen"] == "constant"
     assert len(doc["predictions"]) == len(rep.predictions)
+
+
+def _first_bounce_errors(recordings: list[Trajectory], predicted: list[np.ndarray]) -> list[float]:
+    """m, (x, y) distance of each prediction to the recording's first bounce after sample 20."""
+    from spinback.data import find_bounces
+
+    out = []
+    for tr, xy in zip(recordings, predicted, strict=True):
+        bounce = next(b for b in find_bounces(tr.t, tr.positions, contact_z=0.02) if b.t > tr.t[19])
+        out.append(float(np.hypot(*(xy - bounce.position[:2]))))
+    return out
+
+
+def test_a_cross_set_prediction_takes_no_spin_prior_from_the_other_lab() -> None:
+    """Lab a's launcher hardly spins its balls, lab b's spins them up to 250 rad/s: a's fitted
+    spins (σ at the 10 rad/s floor) say nothing of b's, so a → b predicts under the generic
+    prior, and that beats predicting b's bounces under a's own spin prior."""
+    from spinback.calibrate.predict import predict_flight
+    from spinback.calibrate.protocol import (
+        TRANSFER_SPIN_RANGE,
+        calibration_spin_prior,
+        transfer_spin_prior,
+    )
+    from spinback.control.estimate import RECORDED_TABLE
+
+    rng = np.random.default_rng(11)
+    truth = BallParams(C_d=0.42, C_m=0.6, e_n=0.92, mu=0.22)
+    a = [r[0] for r in synthetic_recordings(truth, rng, 8, spin_range=5.0, label="quiet")]
+    b = [r[0] for r in synthetic_recordings(truth, rng, 8, spin_range=250.0, label="spun")]
+    rep = run_protocol(
+        {"a": a, "b": b}, models=["constant"], kinds=("cross",), horizons=(), full=False
+    )
+    mean, sigma = transfer_spin_prior()[None]
+    assert np.all(mean == 0.0) and np.allclose(sigma, TRANSFER_SPIN_RANGE / np.sqrt(3.0))
+    cal = rep.calibrations["a → b"]["constant"]
+    own_mean, own_sigma = calibration_spin_prior(cal)[None]
+    assert np.all(own_sigma < 20.0)  # a's prior is narrow: the case the rule is for
+    predicted: dict[str, list[np.ndarray]] = {"generic": [], "own": []}
+    for tr in b:
+        for key, m, sd in (("generic", mean, sigma), ("own", own_mean, own_sigma)):
+            pred = predict_flight(
+                tr, cal.params, points=20, spin_mean=m, spin_sigma=sd, table=RECORDED_TABLE
+            )
+            assert pred.bounce_xy is not None
+            predicted[key].append(pred.bounce_xy)
+    reported = [
+        p.error_m for p in rep.predictions if p.split == "a → b" and p.method == "calibrated"
+    ]
+    generic = _first_bounce_errors(b, predicted["generic"])
+    assert reported == pytest.approx(generic, abs=1e-12)
+    assert np.median(generic) < 0.5 * np.median(_first_bounce_errors(b, predicted["own"]))

@@ -34,6 +34,10 @@ spin is best seen), the class's where the calibration part has it, all classes' 
 coefficients (:func:`spinback.calibrate.spin_prior`). Within a
 data set the lab's clock factor (fitted by the calibration for recordings without timestamps)
 rescales the test recordings' times; across data sets no factor is known, and none is used.
+For the same reason a cross-set prediction gets no spin prior from the calibration part: a
+lab's fitted spins describe its own launcher settings (the MPI ball gun's spread 10-14 rad/s
+about one spin), not another lab's, so every physics method there fits ω under the generic
+prior of a recording of unknown spin (:data:`TRANSFER_SPIN_RANGE`, as ``spinback replay``).
 
 **What is scored**: the first recorded bounce after the last sample used
 (:func:`spinback.data.find_bounces`), the distance in (x, y) to the predicted one, with the
@@ -64,6 +68,7 @@ __all__ = [
     "HORIZONS",
     "METHODS",
     "PUBLISHED",
+    "TRANSFER_SPIN_RANGE",
     "GroupStats",
     "ModelChoice",
     "Prediction",
@@ -93,6 +98,11 @@ LATE_METHODS = ("calibrated", "table1", "published", "constant_velocity")
 
 #: Classes with fewer recordings are held out together in the ``class`` splits.
 MIN_BLOCK = 5
+
+#: rad/s, W of the spin prior of a recording from another data set than the calibration's:
+#: mean 0 and σ_ω = W/√3 per component (a uniform spin in ±W per axis; the prior of ``spinback
+#: replay``'s fit, ``RECORDED_SPIN_RANGE``).
+TRANSFER_SPIN_RANGE = 300.0
 
 _MIN_LATE_SAMPLES = 8
 _MIN_SPIN_SIGMA = 10.0  # rad/s, floor of a prior's σ (as spin_prior)
@@ -329,6 +339,12 @@ def calibration_spin_prior(calibration: Calibration) -> _Prior:
     return out
 
 
+def transfer_spin_prior() -> _Prior:
+    """The spin prior of a recording from another data set (:data:`TRANSFER_SPIN_RANGE`)."""
+    sigma = TRANSFER_SPIN_RANGE / math.sqrt(3.0)
+    return {None: (np.zeros(3), np.full(3, sigma))}
+
+
 def _physics_xy(
     tr: Trajectory, n: int, params: BallParams, priors: _Prior | None, fit_spin: bool
 ) -> FloatArray | None:
@@ -518,14 +534,25 @@ def _predict_split(
 ) -> list[Prediction]:
     """Every method's predictions of one split's test recordings."""
     chosen = cals[chosen_name]
+    transfer = split.kind == "cross"
+
+    def prior_of(cal: Calibration | None, params: BallParams) -> _Prior:
+        """The spin prior a physics method predicts the test recordings with (module
+        docstring): the calibration part's spins within a data set, the generic one across."""
+        if transfer:
+            return transfer_spin_prior()
+        if cal is not None:
+            return calibration_spin_prior(cal)
+        return spin_prior(split.calibration, params)
+
     setups: dict[str, tuple[BallParams, _Prior | None, bool]] = {
-        "calibrated": (chosen.params, calibration_spin_prior(chosen), True),
-        "table1": (base, spin_prior(split.calibration, base), True),
-        "published": (PUBLISHED, spin_prior(split.calibration, PUBLISHED), True),
+        "calibrated": (chosen.params, prior_of(chosen, chosen.params), True),
+        "table1": (base, prior_of(None, base), True),
+        "published": (PUBLISHED, prior_of(None, PUBLISHED), True),
         "no_spin": (chosen.params, None, False),
     }
     for name, cal in cals.items():
-        setups[f"calibrated:{name}"] = (cal.params, calibration_spin_prior(cal), True)
+        setups[f"calibrated:{name}"] = (cal.params, prior_of(cal, cal.params), True)
     per_class = None
     if {str(tr.label) for tr in split.test} <= {str(tr.label) for tr in split.calibration}:
         per_class = _per_class_params(split.calibration, base)
