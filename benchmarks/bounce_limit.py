@@ -100,7 +100,8 @@ def _bounce_covariances(
         prior = np.zeros((9, 9))
         prior[6:, 6:] = np.diag(1.0 / np.asarray(sigma, dtype=float) ** 2)
         h = np.linalg.inv(info + prior)
-        offset = np.concatenate([theta[:6], np.asarray(mean, dtype=float)]) - theta
+        offset = np.zeros(9)  # μ − θ: the prior holds the spin only
+        offset[6:] = np.asarray(mean, dtype=float) - theta[6:]
         out.append((a @ h @ a.T, a @ h @ prior @ offset, a @ h @ info @ h @ a.T))
     return out, float(fit.rms)
 

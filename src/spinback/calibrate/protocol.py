@@ -61,6 +61,7 @@ from spinback.calibrate.model import RECORDED_TABLE
 from spinback.calibrate.models import DEFAULT_MODELS, calibrate_models, candidate
 from spinback.calibrate.predict import constant_velocity_xy, predict_flight, spin_prior
 from spinback.calibrate.validate import BouncePredictor
+from spinback.control.estimate import RECORDED_SPIN_RANGE
 from spinback.data import Bounce, Trajectory, find_bounces
 from spinback.physics import BallParams
 
@@ -100,9 +101,9 @@ LATE_METHODS = ("calibrated", "table1", "published", "constant_velocity")
 MIN_BLOCK = 5
 
 #: rad/s, W of the spin prior of a recording from another data set than the calibration's:
-#: mean 0 and σ_ω = W/√3 per component (a uniform spin in ±W per axis; the prior of ``spinback
-#: replay``'s fit, ``RECORDED_SPIN_RANGE``).
-TRANSFER_SPIN_RANGE = 300.0
+#: that of any recording whose spin nothing tells (``spinback replay``'s fit too), namely
+#: :data:`~spinback.control.estimate.RECORDED_SPIN_RANGE`.
+TRANSFER_SPIN_RANGE = RECORDED_SPIN_RANGE
 
 _MIN_LATE_SAMPLES = 8
 _MIN_SPIN_SIGMA = 10.0  # rad/s, floor of a prior's σ (as spin_prior)

@@ -56,6 +56,7 @@ from spinback.physics import BallParams, FlightResult, FlightStatus, Table, fly
 
 __all__ = [
     "ENGINES",
+    "RECORDED_SPIN_RANGE",
     "RECORDED_TABLE",
     "STREAM_OUTLIER_SIGMA",
     "FitConfig",
@@ -86,6 +87,10 @@ _RAGGED_CHUNK = 256  # balls per chunk when windows differ in length (sorted by 
 #: recorded flights, so that the model bounces where the recording bounced and an uncertain
 #: horizontal placement of a lab's frame cannot move a bounce off the table or into a net.
 RECORDED_TABLE = Table(length=30.0, width=30.0, net_overhang=0.0).without_net()
+#: rad/s, W of the spin prior of a recorded ball whose spin nothing else tells: mean 0 and
+#: σ_ω = W/√3 per component (a uniform spin in ±W per axis). ``spinback replay``'s fit and
+#: the validation's cross-set predictions use it.
+RECORDED_SPIN_RANGE = 300.0
 
 
 #: The engines of :func:`estimate_hit_state`.

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from spinback.control.controller import StrokeController
-from spinback.control.estimate import FitConfig
+from spinback.control.estimate import RECORDED_SPIN_RANGE, FitConfig
 from spinback.data import Trajectory, find_bounces
 from spinback.physics import BallParams
 
@@ -54,9 +54,9 @@ LEADS = (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4)
 #: 25 mm median there, 0.15 s 6 and 15 mm): a constant-coefficient model holds over short
 #: spans of a real flight better than over its whole second.
 RECORDED_WINDOW = 0.15
-#: m, σ of one recorded position sample, and rad/s, W of the spin prior (σ_ω = W/√3): the
-#: controller's fit for recordings.
-RECORDED_NOISE, RECORDED_SPIN_RANGE = 0.002, 300.0
+#: m, σ of one recorded position sample of the controller's fit for recordings (its spin prior:
+#: :data:`~spinback.control.estimate.RECORDED_SPIN_RANGE`).
+RECORDED_NOISE = 0.002
 
 
 def recording_name(trajectory: Trajectory) -> str:
