@@ -17,7 +17,9 @@ from spinback.calibrate import (
     candidate,
     params_from_gains,
     select_model,
+    tuning_split,
 )
+from spinback.calibrate.lead import replay_one
 from spinback.physics import BallParams
 from tests.calibrate.reference_flight import synthetic_recordings
 
@@ -71,6 +73,34 @@ def test_the_held_out_error_chooses_the_model(recordings) -> None:
     assert errors["spin_drag"] is not None and errors["constant"] is not None
     assert errors["spin_drag"] < errors["constant"]
     assert choice.n_tune == 6 and choice.n_fit == 12  # the last third of each class held out
+
+
+def test_the_controllers_error_ahead_chooses_the_model_for_a_robot(recordings) -> None:
+    choice = select_model(
+        recordings,
+        BallParams(),
+        CalibrationConfig(noise=0.001),
+        ["constant", "spin_drag"],
+        task="lead",
+        lead=0.15,
+    )
+    assert choice.task == "lead" and choice.lead_s == 0.15
+    assert choice.n_tune == 6 and choice.n_fit == 12  # the same tuning split as "bounce"
+    errors = choice.tuning_median_mm
+    assert choice.chosen == "spin_drag"
+    assert errors["spin_drag"] is not None and errors["constant"] is not None
+    # The calibrated true family predicts the held-out balls as well as the true coefficients
+    # do through the same controller; the constant model cannot follow their drag.
+    _, tune = tuning_split(recordings)
+    truth = 1000 * np.median([replay_one(tr, TRUTH, lead=0.15).error_m for tr in tune])
+    assert errors["spin_drag"] < 1.5 * truth < errors["constant"]
+
+
+def test_a_model_choice_names_a_bad_task_or_lead(recordings) -> None:
+    with pytest.raises(ValueError, match="'late'"):
+        select_model(recordings, names=["constant"], task="late")
+    with pytest.raises(ValueError, match=r"-0\.1"):
+        select_model(recordings, names=["constant"], task="lead", lead=-0.1)
 
 
 def test_candidates_are_named_and_nested() -> None:

@@ -75,6 +75,21 @@ def test_calibrate_chooses_a_model_by_its_held_out_error(tmp_path) -> None:
     assert res.exit_code != 0 and "unknown model" in res.output
 
 
+def test_calibrate_for_a_robot_chooses_by_the_error_ahead(tmp_path) -> None:
+    out = tmp_path / "params.json"
+    args = ["calibrate", "--data", TOPSPIN, "--models", "constant,flight_drag", "--out", str(out)]
+    res = CliRunner().invoke(app, [*args, "--task", "lead", "--lead", "0.1"])
+    assert res.exit_code == 0, res.output
+    assert "100 ms ahead" in res.output
+    held_out = json.loads(out.read_text())["model"]["held_out"]
+    assert held_out["task"] == "lead" and held_out["lead_s"] == 0.1
+    errors = held_out["median_error_mm"]
+    chosen = json.loads(out.read_text())["model"]["chosen"]
+    assert chosen == min(errors, key=errors.get) and all(0 < e < 100 for e in errors.values())
+    res = CliRunner().invoke(app, [*args, "--task", "late"])
+    assert res.exit_code != 0 and "'late'" in res.output
+
+
 def test_validate_tables(tmp_path) -> None:
     md = tmp_path / "tables.md"
     js = tmp_path / "report.json"

@@ -32,6 +32,7 @@ from spinback.calibrate.predict import (
 from spinback.calibrate.protocol import (
     HORIZONS,
     PUBLISHED,
+    TASKS,
     GroupStats,
     ModelChoice,
     Prediction,
@@ -77,6 +78,7 @@ __all__ = [
     "NO_SATURATION",
     "PUBLISHED",
     "RECORDED_TABLE",
+    "TASKS",
     "BouncePredictor",
     "Calibration",
     "CalibrationConfig",

@@ -57,6 +57,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from spinback.calibrate.fit import Calibration, CalibrationConfig, calibrate
+from spinback.calibrate.lead import replay_one
 from spinback.calibrate.model import RECORDED_TABLE
 from spinback.calibrate.models import DEFAULT_MODELS, calibrate_models, candidate
 from spinback.calibrate.predict import constant_velocity_xy, predict_flight, spin_prior
@@ -69,6 +70,7 @@ __all__ = [
     "HORIZONS",
     "METHODS",
     "PUBLISHED",
+    "TASKS",
     "TRANSFER_SPIN_RANGE",
     "GroupStats",
     "ModelChoice",
@@ -87,6 +89,9 @@ FloatArray = NDArray[np.float64]
 #: Published coefficients of other labs: C_d ≈ 0.47 and k_m ≈ 0.0078 (DeepMind's system
 #: identification, 0.0076-0.0081 over two labs; docs/physics.md §2), Table 1's rebound.
 PUBLISHED = BallParams(C_d=0.47, C_m=0.0078 * 2 * 0.0027 / (1.29 * 0.001256 * 0.02))
+
+#: What a model choice scores (:func:`select_model`).
+TASKS = ("bounce", "lead")
 
 #: s, horizons of the late predictions: the latest N samples earlier than the bounce by this.
 HORIZONS = (0.05, 0.1, 0.2)
@@ -134,16 +139,22 @@ class ModelChoice:
 
     Attributes:
         chosen: the candidate with the smallest median tuning error.
-        tuning_median_mm: candidate → median first-bounce error on the tuning part, mm
-            (None: no bounce predicted for any tuning recording).
+        tuning_median_mm: candidate → median error of ``task`` on the tuning part, mm (None:
+            no prediction for any tuning recording).
         n_fit: recordings the candidates were calibrated on.
         n_tune: tuning recordings scored.
+        task: what the error is of (:data:`TASKS`): ``"bounce"``, the first bounce from the
+            first ``points`` samples; ``"lead"``, the stroke controller's prediction ``lead_s``
+            ahead (:func:`spinback.calibrate.lead.replay_one`).
+        lead_s: s, the lead of ``"lead"`` (None for ``"bounce"``).
     """
 
     chosen: str
     tuning_median_mm: dict[str, float | None]
     n_fit: int
     n_tune: int
+    task: str = "bounce"
+    lead_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -374,35 +385,75 @@ def select_model(
     config: CalibrationConfig | None = None,
     names: Sequence[str] | None = None,
     points: int = 20,
+    *,
+    task: str = "bounce",
+    lead: float = 0.15,
 ) -> ModelChoice:
-    """Choose a candidate model by its first-bounce error on a tuning split of ``recordings``.
+    """Choose a candidate model by its error on a tuning split of ``recordings``.
 
-    The candidates are calibrated on :func:`tuning_split`'s fit part and predict the tuning
-    part's first bounces from ``points`` samples (spin prior from the fit part); the smallest
-    median error wins (ties: the simpler model).
+    The candidates are calibrated on :func:`tuning_split`'s fit part and predict its tuning
+    part; the smallest median error wins (ties: the simpler model). A tuning recording that a
+    candidate predicts nothing for counts as a miss of 1 m: a model must not win by failing.
+
+    Args:
+        recordings: world frame.
+        base: the fixed coefficients and Table 1's starting values (Table 1 by default).
+        config: calibration settings.
+        names: the candidates (:data:`DEFAULT_MODELS` by default).
+        points: samples of a ``"bounce"`` prediction.
+        task: ``"bounce"``: each tuning recording's first bounce from its first ``points``
+            samples (spin prior from the fit part, the lab's calibrated clock), the task of
+            ``spinback validate`` and ``spinback predict``. ``"lead"``: the stroke
+            controller's prediction of the recording's evaluation frame, decided ``lead``
+            seconds before it from the frames before, as ``spinback replay`` scores it (its
+            noise, spin prior and window; the recording's own clock, as a robot sees it).
+        lead: s, the lead of ``"lead"``.
+
+    Raises:
+        ValueError: an unknown ``task``, or a lead that is not seconds >= 0.
     """
+    if task not in TASKS:
+        raise ValueError(f"task must be one of {TASKS}, got {task!r}")
+    if task == "lead" and not (math.isfinite(lead) and lead >= 0):
+        raise ValueError(f"lead must be seconds >= 0, got {lead!r}")
     names = list(names or DEFAULT_MODELS)
     fit, tune = tuning_split(recordings)
     cals = calibrate_models(fit, base, config, names)
     medians: dict[str, float | None] = {}
     n_tune = 0
     for name, cal in cals.items():
-        priors = calibration_spin_prior(cal)
-        errs = []
-        for raw in tune:
-            tr = _rescaled(raw, cal)
-            if len(tr) <= points or (truth := _truth(tr, tr.t[points - 1], cal.params.r)) is None:
-                continue
-            errs.append(_error(_physics_xy(tr, points, cal.params, priors, True), truth))
+        if task == "lead":
+            errs = [replay_one(tr, cal.params, lead=lead).error_m for tr in tune]
+        else:
+            errs = _bounce_errors(tune, cal, points)
         scored = [e for e in errs if e is not None]
         n_tune = max(n_tune, len(errs))
-        # A prediction without a bounce counts as a miss of 1 m: a model must not win by failing.
         medians[name] = (
             1000 * float(np.median(scored + [1.0] * (len(errs) - len(scored)))) if errs else None
         )
     ranked = {n: m for n in names if (m := medians[n]) is not None}
     chosen = min(ranked, key=ranked.__getitem__) if ranked else names[0]
-    return ModelChoice(chosen=chosen, tuning_median_mm=medians, n_fit=len(fit), n_tune=n_tune)
+    return ModelChoice(
+        chosen=chosen,
+        tuning_median_mm=medians,
+        n_fit=len(fit),
+        n_tune=n_tune,
+        task=task,
+        lead_s=lead if task == "lead" else None,
+    )
+
+
+def _bounce_errors(tune: Sequence[Trajectory], cal: Calibration, points: int) -> list[float | None]:
+    """m, per tuning recording with a bounce after its first ``points`` samples: the first
+    bounce's error from those samples (None: no bounce predicted)."""
+    priors = calibration_spin_prior(cal)
+    errs: list[float | None] = []
+    for raw in tune:
+        tr = _rescaled(raw, cal)
+        if len(tr) <= points or (truth := _truth(tr, tr.t[points - 1], cal.params.r)) is None:
+            continue
+        errs.append(_error(_physics_xy(tr, points, cal.params, priors, True), truth))
+    return errs
 
 
 def _per_class_params(

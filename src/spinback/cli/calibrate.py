@@ -49,10 +49,19 @@ def main(
     model: Annotated[
         str,
         typer.Option(
-            help="auto: the candidate with the smallest held-out first-bounce error; or a "
+            help="auto: the candidate with the smallest held-out error of --task; or a "
             "candidate's name (spinback.calibrate.CANDIDATES)."
         ),
     ] = "auto",
+    task: Annotated[
+        str,
+        typer.Option(
+            help="What auto chooses by: bounce (the first bounce from the first --points "
+            "samples) or lead (the stroke controller's prediction --lead s ahead, as "
+            "spinback replay scores it: calibrating for a robot)."
+        ),
+    ] = "bounce",
+    lead: Annotated[float, typer.Option(min=0.0, help="s, the lead of --task lead.")] = 0.15,
     models: Annotated[str, typer.Option(help="The candidates fitted, comma-separated.")] = ",".join(
         DEFAULT_MODELS
     ),
@@ -105,7 +114,7 @@ def main(
             result = calibrate(trajs, base, config)
             doc = result.to_dict()
         else:
-            result, doc = _choose(trajs, base, model, models, spin, noise_mm, points)
+            result, doc = _choose(trajs, base, model, models, spin, noise_mm, points, task, lead)
     except (DataError, ValueError, FileNotFoundError) as exc:
         raise typer.BadParameter(str(exc)) from exc
     _print_estimates(result, base)
@@ -121,6 +130,8 @@ def _choose(
     spin: str,
     noise_mm: float,
     points: int,
+    task: str,
+    lead: float,
 ) -> tuple[Calibration, dict[str, object]]:
     names = [m.strip() for m in models.split(",") if m.strip()]
     if model != "auto" and model not in names:
@@ -128,7 +139,7 @@ def _choose(
         names.append(model)
     # --spin is a plain string here; CalibrationConfig checks its value.
     config = CalibrationConfig(spin=spin, noise=noise_mm / 1000.0)  # type: ignore[arg-type]
-    choice = select_model(trajs, base, config, names, points)
+    choice = select_model(trajs, base, config, names, points, task=task, lead=lead)
     cals = calibrate_models(trajs, base, config, names)
     chosen = choice.chosen if model == "auto" else model
     _print_models(choice, cals, chosen)
@@ -139,6 +150,8 @@ def _choose(
         "rule": "smallest held-out error" if model == "auto" else "named with --model",
         "held_out": {
             "split": "the last third of every class, in recording order",
+            "task": choice.task,
+            "lead_s": choice.lead_s,
             "points": points,
             "n_fit": choice.n_fit,
             "n_held_out": choice.n_tune,
@@ -158,8 +171,13 @@ def _choose(
 
 
 def _print_models(choice: ModelChoice, cals: dict[str, Calibration], chosen: str) -> None:
+    what = (
+        "first-bounce error"
+        if choice.lead_s is None
+        else f"error {1000 * choice.lead_s:.0f} ms ahead (replay)"
+    )
     table = Table(
-        title=f"candidate models: held-out first-bounce error ({choice.n_tune} recordings, "
+        title=f"candidate models: held-out {what} ({choice.n_tune} recordings, "
         f"fitted on {choice.n_fit})"
     )
     for col in ("model", "held-out median mm", "fitted noise mm (all)", "chosen"):
