@@ -188,3 +188,58 @@ def test_a_cross_set_prediction_takes_no_spin_prior_from_the_other_lab() -> None
     generic = _first_bounce_errors(b, predicted["generic"])
     assert reported == pytest.approx(generic, abs=1e-12)
     assert np.median(generic) < 0.5 * np.median(_first_bounce_errors(b, predicted["own"]))
+
+
+def test_each_candidate_predicts_on_the_clock_it_was_calibrated_with() -> None:
+    """Recordings without timestamps, taken on a clock 2 % slower than they say: each candidate
+    fits its own clock factor with its coefficients, and its column is its prediction on that
+    clock, not on the chosen model's."""
+    from spinback.calibrate.predict import predict_flight
+    from spinback.calibrate.protocol import calibration_spin_prior
+    from spinback.control.estimate import RECORDED_TABLE
+
+    rng = np.random.default_rng(3)
+    truth = BallParams(C_d=0.42, C_m=0.6, e_n=0.92, mu=0.22)
+    lab = [
+        r[0]
+        for r in synthetic_recordings(
+            truth, rng, 12, noise=0.001, nominal_dt=1 / 180, clock=1.02, label="one"
+        )
+    ]
+    rep = run_protocol(
+        {"lab": lab}, models=["constant", "flight_drag"], kinds=("time",), horizons=(), full=False
+    )
+    cals = rep.calibrations["lab: later half"]
+    factors = {name: next(iter(cal.time_scales.values()))[0] for name, cal in cals.items()}
+    assert abs(factors["constant"] - factors["flight_drag"]) > 1e-3  # two clocks to tell apart
+    from spinback.data import find_bounces
+
+    # The later half, those with a recorded bounce after their first 20 samples (the scored).
+    test = [
+        tr
+        for tr in lab[6:]
+        if any(b.t > tr.t[19] for b in find_bounces(tr.t, tr.positions, contact_z=0.02))
+    ]
+    assert len(test) >= 3
+    for name, cal in cals.items():
+        factor = factors[name]
+        mean, sigma = calibration_spin_prior(cal)[None]
+        expected = []
+        for tr in test:
+            on_clock = tr.replace(t=tr.t * factor, nominal_dt=tr.nominal_dt * factor)
+            pred = predict_flight(
+                on_clock,
+                cal.params,
+                points=20,
+                spin_mean=mean,
+                spin_sigma=sigma,
+                table=RECORDED_TABLE,
+            )
+            assert pred.bounce_xy is not None
+            expected.append(pred.bounce_xy)
+        reported = [
+            p.error_m
+            for p in rep.predictions
+            if p.method == f"calibrated:{name}" and p.lead == "first"
+        ]
+        assert reported == pytest.approx(_first_bounce_errors(test, expected), abs=1e-12), name

@@ -32,8 +32,11 @@ spins the calibration fitted to the calibration part's recordings (through their
 spin is best seen), the class's where the calibration part has it, all classes' otherwise; for
 ``table1`` and ``published``, of the spins fitted to their free flights under those
 coefficients (:func:`spinback.calibrate.spin_prior`). Within a
-data set the lab's clock factor (fitted by the calibration for recordings without timestamps)
-rescales the test recordings' times; across data sets no factor is known, and none is used.
+data set the lab's clock factor (fitted by a calibration for recordings without timestamps)
+rescales the test recordings' times: each calibrated method's own (every candidate and each
+class's drag fit their coefficients together with a clock factor, which differ by up to 4 %
+on the MPI ball gun), the chosen model's for the others; across data sets no factor is known,
+and none is used.
 For the same reason a cross-set prediction gets no spin prior from the calibration part: a
 lab's fitted spins describe its own launcher settings (the MPI ball gun's spread 10-14 rad/s
 about one spin), not another lab's, so every physics method there fits ω under the generic
@@ -458,14 +461,15 @@ def _bounce_errors(tune: Sequence[Trajectory], cal: Calibration, points: int) ->
 
 def _per_class_params(
     cal_set: Sequence[Trajectory], base: BallParams
-) -> dict[str, tuple[BallParams, _Prior]]:
-    """Per class of the calibration part: the drag k_d calibrated on that class alone."""
+) -> dict[str, tuple[Calibration, _Prior]]:
+    """Per class of the calibration part: the drag k_d calibrated on that class alone, and the
+    spin prior of its free flights under that drag."""
     flight_drag = CalibrationConfig(fit=("k_d",), window="flight")
-    out: dict[str, tuple[BallParams, _Prior]] = {}
+    out: dict[str, tuple[Calibration, _Prior]] = {}
     for lab in sorted({str(tr.label) for tr in cal_set}):
         own = [tr for tr in cal_set if str(tr.label) == lab]
-        params = calibrate(own, base, flight_drag).params
-        out[lab] = (params, spin_prior(own, params))
+        cal = calibrate(own, base, flight_drag)
+        out[lab] = (cal, spin_prior(own, cal.params))
     return out
 
 
@@ -608,25 +612,41 @@ def _predict_split(
     per_class = None
     if {str(tr.label) for tr in split.test} <= {str(tr.label) for tr in split.calibration}:
         per_class = _per_class_params(split.calibration, base)
-    tests = [_rescaled(tr, chosen) for tr in split.test]
     r = base.r
+
+    def clock_of(method: str, raw: Trajectory) -> Calibration:
+        """The calibration whose clock factor a method's prediction runs on: its own where it
+        was calibrated with one (each candidate, each class's drag), the chosen model's for the
+        others (the coefficients it fitted came with that clock)."""
+        if method.startswith("calibrated:"):
+            return cals[method.removeprefix("calibrated:")]
+        if method == "per_class" and per_class is not None:
+            return per_class[str(raw.label)][0]
+        return chosen
+
+    tests = [_rescaled(tr, chosen) for tr in split.test]
     out: list[Prediction] = []
     scored = []
-    for tr in tests:
+    for raw, tr in zip(split.test, tests, strict=True):
         if len(tr) > points and (truth := _truth(tr, tr.t[points - 1], r)) is not None:
-            scored.append((tr, truth))
+            scored.append((raw, tr, truth))
     for method in methods:
         if method in extra:
-            seen = [tr.first(points) for tr, _ in scored]
+            seen = [tr.first(points) for _, tr, _ in scored]
             xys = extra[method](split.calibration, chosen, seen, points)
             if len(xys) != len(seen):
                 raise ValueError(f"predictor {method!r} returned {len(xys)} for {len(seen)}")
-            for (tr, truth), xy in zip(scored, xys, strict=True):
+            for (_, tr, truth), xy in zip(scored, xys, strict=True):
                 out.append(_prediction(split, method, "first", tr, points, truth, xy))
             continue
         if method == "per_class" and per_class is None:
             continue
-        for tr, truth in scored:
+        for raw, tr, truth in scored:
+            if (clock := clock_of(method, raw)) is not chosen:
+                tr = _rescaled(raw, clock)
+                # The same bounce, its time on this clock (a clock factor of a few per cent
+                # cannot move it across find_bounces' speed threshold).
+                truth = _truth(tr, tr.t[points - 1], r) or truth
             xy = _predict(method, tr, points, truth, setups, per_class)
             out.append(_prediction(split, method, "first", tr, points, truth, xy))
     for h in horizons:
@@ -651,15 +671,15 @@ def _predict(
     n: int,
     truth: Bounce,
     setups: Mapping[str, tuple[BallParams, _Prior | None, bool]],
-    per_class: Mapping[str, tuple[BallParams, _Prior]] | None,
+    per_class: Mapping[str, tuple[Calibration, _Prior]] | None,
 ) -> FloatArray | None:
     prior: _Prior | None
     if method == "constant_velocity":
         return constant_velocity_xy(tr, n, truth.t)
     if method == "per_class":
         assert per_class is not None
-        params, prior = per_class[str(tr.label)]
-        return _physics_xy(tr, n, params, prior, True)
+        cal, prior = per_class[str(tr.label)]
+        return _physics_xy(tr, n, cal.params, prior, True)
     params, prior, fit_spin = setups[method]
     return _physics_xy(tr, n, params, prior, fit_spin)
 
