@@ -60,7 +60,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from spinback.calibrate.fit import Calibration, CalibrationConfig, calibrate
-from spinback.calibrate.lead import replay_one
 from spinback.calibrate.model import RECORDED_TABLE
 from spinback.calibrate.models import DEFAULT_MODELS, calibrate_models, candidate
 from spinback.calibrate.predict import constant_velocity_xy, predict_flight, spin_prior
@@ -426,6 +425,9 @@ def select_model(
     n_tune = 0
     for name, cal in cals.items():
         if task == "lead":
+            # The controller only here: `spinback predict` imports this module, not it.
+            from spinback.calibrate.lead import replay_one
+
             errs = [replay_one(tr, cal.params, lead=lead).error_m for tr in tune]
         else:
             errs = _bounce_errors(tune, cal, points)
