@@ -190,10 +190,11 @@ def test_a_cross_set_prediction_takes_no_spin_prior_from_the_other_lab() -> None
     assert np.median(generic) < 0.5 * np.median(_first_bounce_errors(b, predicted["own"]))
 
 
-def test_each_candidate_predicts_on_the_clock_it_was_calibrated_with() -> None:
+def test_each_candidate_predicts_on_its_own_clock_and_per_class_drag_on_the_labs() -> None:
     """Recordings without timestamps, taken on a clock 2 % slower than they say: each candidate
     fits its own clock factor with its coefficients, and its column is its prediction on that
-    clock, not on the chosen model's."""
+    clock, not on the chosen model's; per-class drag is fitted and predicts on the chosen
+    model's clock."""
     from spinback.calibrate.predict import predict_flight
     from spinback.calibrate.protocol import calibration_spin_prior
     from spinback.control.estimate import RECORDED_TABLE
@@ -243,3 +244,30 @@ def test_each_candidate_predicts_on_the_clock_it_was_calibrated_with() -> None:
             if p.method == f"calibrated:{name}" and p.lead == "first"
         ]
         assert reported == pytest.approx(_first_bounce_errors(test, expected), abs=1e-12), name
+    # Each class's drag is fitted on the lab's clock (the chosen model's), one camera's clock.
+    from spinback.calibrate import CalibrationConfig, calibrate, spin_prior
+
+    c = factors[rep.choices["lab: later half"].chosen]
+
+    def on_lab_clock(tr: Trajectory) -> Trajectory:
+        return tr.replace(t=tr.t * c, nominal_dt=tr.nominal_dt * c)
+
+    own = [on_lab_clock(tr) for tr in lab[:6]]
+    drag = calibrate(
+        own, None, CalibrationConfig(fit=("k_d",), window="flight", fit_time_scale=False)
+    ).params
+    mean, sigma = spin_prior(own, drag)["one"]
+    expected = []
+    for tr in test:
+        pred = predict_flight(
+            on_lab_clock(tr),
+            drag,
+            points=20,
+            spin_mean=mean,
+            spin_sigma=sigma,
+            table=RECORDED_TABLE,
+        )
+        assert pred.bounce_xy is not None
+        expected.append(pred.bounce_xy)
+    reported = [p.error_m for p in rep.predictions if p.method == "per_class"]
+    assert reported == pytest.approx(_first_bounce_errors(test, expected), abs=1e-12)

@@ -33,10 +33,10 @@ spin is best seen), the class's where the calibration part has it, all classes' 
 ``table1`` and ``published``, of the spins fitted to their free flights under those
 coefficients (:func:`spinback.calibrate.spin_prior`). Within a
 data set the lab's clock factor (fitted by a calibration for recordings without timestamps)
-rescales the test recordings' times: each calibrated method's own (every candidate and each
-class's drag fit their coefficients together with a clock factor, which differ by up to 4 %
-on the MPI ball gun), the chosen model's for the others; across data sets no factor is known,
-and none is used.
+rescales the test recordings' times: each candidate's own (each fits its coefficients together
+with a clock factor; on the MPI ball gun they differ by up to 4 %), the chosen model's for the
+others (``per_class`` fits each class's drag on that clock); across data sets no factor is
+known, and none is used.
 For the same reason a cross-set prediction gets no spin prior from the calibration part: a
 lab's fitted spins describe its own launcher settings (the MPI ball gun's spread 10-14 rad/s
 about one spin), not another lab's, so every physics method there fits ω under the generic
@@ -462,16 +462,17 @@ def _bounce_errors(tune: Sequence[Trajectory], cal: Calibration, points: int) ->
 
 
 def _per_class_params(
-    cal_set: Sequence[Trajectory], base: BallParams
-) -> dict[str, tuple[Calibration, _Prior]]:
-    """Per class of the calibration part: the drag k_d calibrated on that class alone, and the
-    spin prior of its free flights under that drag."""
-    flight_drag = CalibrationConfig(fit=("k_d",), window="flight")
-    out: dict[str, tuple[Calibration, _Prior]] = {}
+    cal_set: Sequence[Trajectory], base: BallParams, clock: Calibration
+) -> dict[str, tuple[BallParams, _Prior]]:
+    """Per class of the calibration part: the drag k_d calibrated on that class alone, on the
+    lab's clock of ``clock`` (one camera, one clock: a class changes the ball's flight, not the
+    frame rate), and the spin prior of its free flights under that drag."""
+    flight_drag = CalibrationConfig(fit=("k_d",), window="flight", fit_time_scale=False)
+    out: dict[str, tuple[BallParams, _Prior]] = {}
     for lab in sorted({str(tr.label) for tr in cal_set}):
-        own = [tr for tr in cal_set if str(tr.label) == lab]
-        cal = calibrate(own, base, flight_drag)
-        out[lab] = (cal, spin_prior(own, cal.params))
+        own = [_rescaled(tr, clock) for tr in cal_set if str(tr.label) == lab]
+        params = calibrate(own, base, flight_drag).params
+        out[lab] = (params, spin_prior(own, params))
     return out
 
 
@@ -613,17 +614,14 @@ def _predict_split(
         setups[f"calibrated:{name}"] = (cal.params, prior_of(cal, cal.params), True)
     per_class = None
     if {str(tr.label) for tr in split.test} <= {str(tr.label) for tr in split.calibration}:
-        per_class = _per_class_params(split.calibration, base)
+        per_class = _per_class_params(split.calibration, base, chosen)
     r = base.r
 
-    def clock_of(method: str, raw: Trajectory) -> Calibration:
-        """The calibration whose clock factor a method's prediction runs on: its own where it
-        was calibrated with one (each candidate, each class's drag), the chosen model's for the
-        others (the coefficients it fitted came with that clock)."""
+    def clock_of(method: str) -> Calibration:
+        """The calibration whose clock factor a method's prediction runs on: each candidate's
+        own (it fitted its coefficients with it), the chosen model's for the others."""
         if method.startswith("calibrated:"):
             return cals[method.removeprefix("calibrated:")]
-        if method == "per_class" and per_class is not None:
-            return per_class[str(raw.label)][0]
         return chosen
 
     tests = [_rescaled(tr, chosen) for tr in split.test]
@@ -644,7 +642,7 @@ def _predict_split(
         if method == "per_class" and per_class is None:
             continue
         for raw, tr, truth in scored:
-            if (clock := clock_of(method, raw)) is not chosen:
+            if (clock := clock_of(method)) is not chosen:
                 tr = _rescaled(raw, clock)
                 # The same bounce, its time on this clock (a clock factor of a few per cent
                 # cannot move it across find_bounces' speed threshold).
@@ -673,15 +671,15 @@ def _predict(
     n: int,
     truth: Bounce,
     setups: Mapping[str, tuple[BallParams, _Prior | None, bool]],
-    per_class: Mapping[str, tuple[Calibration, _Prior]] | None,
+    per_class: Mapping[str, tuple[BallParams, _Prior]] | None,
 ) -> FloatArray | None:
     prior: _Prior | None
     if method == "constant_velocity":
         return constant_velocity_xy(tr, n, truth.t)
     if method == "per_class":
         assert per_class is not None
-        cal, prior = per_class[str(tr.label)]
-        return _physics_xy(tr, n, cal.params, prior, True)
+        params, prior = per_class[str(tr.label)]
+        return _physics_xy(tr, n, params, prior, True)
     params, prior, fit_spin = setups[method]
     return _physics_xy(tr, n, params, prior, fit_spin)
 
