@@ -59,8 +59,8 @@ from spinback.experiments.replay import (
     RECORDED_NOISE,
     RECORDED_SPIN_RANGE,
     RECORDED_WINDOW,
-    _fit_config,
     evaluation_frame,
+    recorded_fit_config,
 )
 from spinback.physics import BallParams
 
@@ -278,7 +278,7 @@ def main() -> None:
                 y_hit=y_eval,
                 table="net-free",
                 camera_interval=float(np.median(steps)),
-                fit=_fit_config(RECORDED_NOISE, RECORDED_SPIN_RANGE),
+                fit=recorded_fit_config(RECORDED_NOISE, RECORDED_SPIN_RANGE),
                 max_speed=1e6,
                 window=RECORDED_WINDOW,
             )

@@ -42,6 +42,7 @@ __all__ = [
     "Latency",
     "ReplayRecord",
     "evaluation_frame",
+    "recorded_fit_config",
     "recording_name",
     "replay_one",
 ]
@@ -145,7 +146,15 @@ def _p99(x: np.ndarray) -> float:
     return float(np.percentile(x, 99))
 
 
-def _fit_config(noise: float, spin_range: float) -> FitConfig:
+def recorded_fit_config(
+    noise: float = RECORDED_NOISE, spin_range: float = RECORDED_SPIN_RANGE
+) -> FitConfig:
+    """The controller's trajectory-fit settings for recorded balls (module docstring).
+
+    Args:
+        noise: m, σ of one position sample per axis.
+        spin_range: rad/s, W of the zero-mean spin prior (σ_ω = W/√3).
+    """
     return FitConfig(
         noise_halfwidth=(noise * math.sqrt(3.0),) * 3,  # σ = halfwidth/√3 = noise
         noise_floor=1e-6,
@@ -191,7 +200,7 @@ def replay_one(
         y_hit=float(p_eval[1]),
         table="net-free",
         camera_interval=float(np.median(steps)) if steps.size else 0.01,
-        fit=_fit_config(noise, spin_range),
+        fit=recorded_fit_config(noise, spin_range),
         max_speed=1e6,  # the prediction is scored, not the stroke
         window=window,
     )

@@ -20,6 +20,7 @@ from spinback.calibrate.lead import (
     Latency,
     ReplayRecord,
     evaluation_frame,
+    recorded_fit_config,
     recording_name,
     replay_one,
 )
@@ -36,6 +37,7 @@ __all__ = [
     "ReplayRecord",
     "ReplayReport",
     "evaluation_frame",
+    "recorded_fit_config",
     "recording_name",
     "replay",
     "replay_one",
