@@ -190,14 +190,37 @@ def test_a_cross_set_prediction_takes_no_spin_prior_from_the_other_lab() -> None
     assert np.median(generic) < 0.5 * np.median(_first_bounce_errors(b, predicted["own"]))
 
 
+def _on_clock(tr: Trajectory, factor: float) -> Trajectory:
+    """An untimed recording on a clock ``factor`` times its nominal one."""
+    assert tr.nominal_dt is not None
+    return tr.replace(t=tr.t * factor, nominal_dt=tr.nominal_dt * factor)
+
+
+def _bounces_from_20(
+    recordings: list[Trajectory], params: BallParams, spin: tuple[np.ndarray, np.ndarray]
+) -> list[np.ndarray]:
+    """(2,) m, each recording's first bounce predicted from its first 20 samples."""
+    from spinback.calibrate.predict import predict_flight
+    from spinback.control.estimate import RECORDED_TABLE
+
+    out = []
+    for tr in recordings:
+        pred = predict_flight(
+            tr, params, points=20, spin_mean=spin[0], spin_sigma=spin[1], table=RECORDED_TABLE
+        )
+        assert pred.bounce_xy is not None
+        out.append(pred.bounce_xy)
+    return out
+
+
 def test_each_candidate_predicts_on_its_own_clock_and_per_class_drag_on_the_labs() -> None:
     """Recordings without timestamps, taken on a clock 2 % slower than they say: each candidate
     fits its own clock factor with its coefficients, and its column is its prediction on that
     clock, not on the chosen model's; per-class drag is fitted and predicts on the chosen
     model's clock."""
-    from spinback.calibrate.predict import predict_flight
+    from spinback.calibrate import CalibrationConfig, calibrate, spin_prior
     from spinback.calibrate.protocol import calibration_spin_prior
-    from spinback.control.estimate import RECORDED_TABLE
+    from spinback.data import find_bounces
 
     rng = np.random.default_rng(3)
     truth = BallParams(C_d=0.42, C_m=0.6, e_n=0.92, mu=0.22)
@@ -213,8 +236,6 @@ def test_each_candidate_predicts_on_its_own_clock_and_per_class_drag_on_the_labs
     cals = rep.calibrations["lab: later half"]
     factors = {name: next(iter(cal.time_scales.values()))[0] for name, cal in cals.items()}
     assert abs(factors["constant"] - factors["flight_drag"]) > 1e-3  # two clocks to tell apart
-    from spinback.data import find_bounces
-
     # The later half, those with a recorded bounce after their first 20 samples (the scored).
     test = [
         tr
@@ -222,52 +243,22 @@ def test_each_candidate_predicts_on_its_own_clock_and_per_class_drag_on_the_labs
         if any(b.t > tr.t[19] for b in find_bounces(tr.t, tr.positions, contact_z=0.02))
     ]
     assert len(test) >= 3
+
+    def reported(method: str) -> list[float | None]:
+        return [p.error_m for p in rep.predictions if p.method == method and p.lead == "first"]
+
     for name, cal in cals.items():
-        factor = factors[name]
-        mean, sigma = calibration_spin_prior(cal)[None]
-        expected = []
-        for tr in test:
-            on_clock = tr.replace(t=tr.t * factor, nominal_dt=tr.nominal_dt * factor)
-            pred = predict_flight(
-                on_clock,
-                cal.params,
-                points=20,
-                spin_mean=mean,
-                spin_sigma=sigma,
-                table=RECORDED_TABLE,
-            )
-            assert pred.bounce_xy is not None
-            expected.append(pred.bounce_xy)
-        reported = [
-            p.error_m
-            for p in rep.predictions
-            if p.method == f"calibrated:{name}" and p.lead == "first"
-        ]
-        assert reported == pytest.approx(_first_bounce_errors(test, expected), abs=1e-12), name
+        on_own = [_on_clock(tr, factors[name]) for tr in test]
+        expected = _bounces_from_20(on_own, cal.params, calibration_spin_prior(cal)[None])
+        assert reported(f"calibrated:{name}") == pytest.approx(
+            _first_bounce_errors(test, expected), abs=1e-12
+        ), name
     # Each class's drag is fitted on the lab's clock (the chosen model's), one camera's clock.
-    from spinback.calibrate import CalibrationConfig, calibrate, spin_prior
-
-    c = factors[rep.choices["lab: later half"].chosen]
-
-    def on_lab_clock(tr: Trajectory) -> Trajectory:
-        return tr.replace(t=tr.t * c, nominal_dt=tr.nominal_dt * c)
-
-    own = [on_lab_clock(tr) for tr in lab[:6]]
+    lab_clock = factors[rep.choices["lab: later half"].chosen]
+    own = [_on_clock(tr, lab_clock) for tr in lab[:6]]
     drag = calibrate(
         own, None, CalibrationConfig(fit=("k_d",), window="flight", fit_time_scale=False)
     ).params
-    mean, sigma = spin_prior(own, drag)["one"]
-    expected = []
-    for tr in test:
-        pred = predict_flight(
-            on_lab_clock(tr),
-            drag,
-            points=20,
-            spin_mean=mean,
-            spin_sigma=sigma,
-            table=RECORDED_TABLE,
-        )
-        assert pred.bounce_xy is not None
-        expected.append(pred.bounce_xy)
-    reported = [p.error_m for p in rep.predictions if p.method == "per_class"]
-    assert reported == pytest.approx(_first_bounce_errors(test, expected), abs=1e-12)
+    on_lab = [_on_clock(tr, lab_clock) for tr in test]
+    expected = _bounces_from_20(on_lab, drag, spin_prior(own, drag)["one"])
+    assert reported("per_class") == pytest.approx(_first_bounce_errors(test, expected), abs=1e-12)
