@@ -418,6 +418,9 @@ def select_model(
         raise ValueError(f"task must be one of {TASKS}, got {task!r}")
     if task == "lead" and not (math.isfinite(lead) and lead >= 0):
         raise ValueError(f"lead must be seconds >= 0, got {lead!r}")
+    # Imported here, not at the top: `spinback predict` imports this module, not the controller.
+    from spinback.calibrate.lead import replay_one
+
     names = list(names or DEFAULT_MODELS)
     fit, tune = tuning_split(recordings)
     cals = calibrate_models(fit, base, config, names)
@@ -425,9 +428,6 @@ def select_model(
     n_tune = 0
     for name, cal in cals.items():
         if task == "lead":
-            # The controller only here: `spinback predict` imports this module, not it.
-            from spinback.calibrate.lead import replay_one
-
             errs = [replay_one(tr, cal.params, lead=lead).error_m for tr in tune]
         else:
             errs = _bounce_errors(tune, cal, points)
