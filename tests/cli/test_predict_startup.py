@@ -21,7 +21,8 @@ try:
     main()
 finally:
     import spinback.physics._kernel as k
-    print("interpreted" if type(k.fly_serial).__name__ == "function" else "compiled")
+    how = "interpreted" if type(k.fly_serial).__name__ == "function" else "compiled"
+    print(how, "with numba" if "numba" in sys.modules else "without numba")
 """
 
 
@@ -47,12 +48,12 @@ def _predict(recording, name: str, extra: dict[str, str], *args: str) -> tuple[b
 def test_few_points_run_interpreted_with_the_compiled_numbers(tmp_path) -> None:
     recording = _recording(tmp_path)
     fast, how = _predict(recording, "default", {})
-    assert how == "interpreted"
+    assert how == "interpreted without numba"  # its import alone is a third of the command
     compiled, how = _predict(recording, "compiled", {"NUMBA_DISABLE_JIT": "0"})
-    assert how == "compiled"  # the user's setting wins
+    assert how == "compiled with numba"  # the user's setting wins
     assert fast == compiled
     _, how = _predict(recording, "many", {}, "--points", str(cli_main.INTERPRETED_POINTS + 1))
-    assert how == "compiled"
+    assert how == "compiled with numba"
 
 
 @pytest.mark.parametrize(

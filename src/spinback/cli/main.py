@@ -170,7 +170,8 @@ def interpret_small_fit(argv: list[str]) -> bool:
 
     One ball's fit of the default 20 points flies about 9,000 ball-steps: about 0.1 s as
     Python, against numba's own start-up of about 0.7 s (its import, then its CPU target's
-    set-up at the first call of a cached kernel), so the command takes 0.9 s instead of 1.3
+    set-up at the first call of a cached kernel). With the JIT off numba is not imported at all
+    (:mod:`spinback._util.jit`), so the command takes about 0.7 s instead of 1.3
     (docs/performance.md). It is the same source, run by the interpreter
     (``NUMBA_DISABLE_JIT``), so the same numbers (tests/cli/test_predict_startup.py). From
     about 45 points the compiled kernels pay for their start-up; above

@@ -35,12 +35,11 @@ Scalar states inside the event pass are 9-tuples (px, py, pz, vx, vy, vz, wx, wy
 from __future__ import annotations
 
 import math
-import os
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from spinback._util.jit import njit, prange
 from spinback.physics._status import FlightStatus
 from spinback.physics.params import E_N_FLOOR, BallParams, Table
 
@@ -93,13 +92,8 @@ __all__ = [
     "free_flight_serial",
 ]
 
-# numba's default OpenMP layer resets the process-wide OpenMP thread count, which drags torch
-# (same process, learning/) back to all cores where it spin-waits on these shared machines
-# (an LSTM step went from 24 ms to 1.8 s). The workqueue layer leaves OpenMP alone; a user's
-# NUMBA_THREADING_LAYER still wins.
-if "NUMBA_THREADING_LAYER" not in os.environ:
-    # numba.config fills in its options at import time, out of its type information's sight.
-    numba.config.THREADING_LAYER = "workqueue"  # type: ignore[attr-defined]
+# numba's threading layer is chosen where njit comes from (spinback._util.jit: workqueue, which
+# leaves torch's OpenMP threads alone), and numba is not imported at all when its JIT is off.
 
 BLOCK = 1024  # balls per block: 9 state + 6 scratch arrays × 8 B × 1024 ≈ 120 KiB, in L2.
 _WORLD = 20.0  # |coordinate| beyond which a ball has left the world box (m): divergence.
@@ -161,10 +155,10 @@ _EV_NONE, _EV_TABLE, _EV_PLANE = 0, 1, 3
 # FlightStatus members are folded to constants inside the kernels (checked: the same machine
 # code as module-level ints).
 
-_jit = numba.njit(cache=True, fastmath=False, error_model="numpy")
+_jit = njit(cache=True, fastmath=False, error_model="numpy")
 # Inlined at numba-IR level: without it each call stays an opaque function call and LLVM cannot
 # vectorise the ball loop across balls (measured: 4× slower).
-_jit_inline = numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+_jit_inline = njit(cache=True, fastmath=False, error_model="numpy", inline="always")
 
 
 def flight_constants(
@@ -712,7 +706,7 @@ def _fly_block(lo, hi, state, c, stop_on_table, dt, n_steps, n_record, ob, oi, r
                 _fill_rows(rec, i, n_filled, n_record, px[k], py[k], pz[k])
 
 
-@numba.njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True)
 def fly_parallel(state, c, stop_on_table, dt, n_steps, n_record, ob, oi, rec):
     """Flight to events, threads over blocks of balls (see the module docstring for the slots).
 
@@ -729,7 +723,7 @@ def fly_parallel(state, c, stop_on_table, dt, n_steps, n_record, ob, oi, rec):
     """
     n = state.shape[0]
     n_blocks = (n + BLOCK - 1) // BLOCK
-    for b in numba.prange(n_blocks):
+    for b in prange(n_blocks):
         _fly_block(
             b * BLOCK,
             min(n, (b + 1) * BLOCK),
@@ -933,12 +927,12 @@ def free_flight_serial(state, p_out, v_out, steps, factors, euler, c):
         _free_block(lo, min(n, lo + BLOCK), state, p_out, v_out, steps, factors, euler, c)
 
 
-@numba.njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True)
 def free_flight_parallel(state, p_out, v_out, steps, factors, euler, c):
     """:func:`free_flight_serial` with threads over blocks of balls (large batches)."""
     n = state.shape[0]
     n_blocks = (n + BLOCK - 1) // BLOCK
-    for b in numba.prange(n_blocks):
+    for b in prange(n_blocks):
         _free_block(
             b * BLOCK,
             min(n, (b + 1) * BLOCK),

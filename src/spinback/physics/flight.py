@@ -15,13 +15,13 @@ this module packs the inputs and reads the outputs back by those names.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from spinback._util.jit import JIT_DISABLED
 from spinback.physics._arrays import as_vectors, cross
 from spinback.physics._kernel import (
     BLOCK,
@@ -293,7 +293,7 @@ def integrate(
             factors[j] = h, np.exp(-lam * np.asarray(h) / 2), np.exp(-lam * np.asarray(h))
     p_out = np.empty((n, 3))
     v_out = np.empty((n, 3))
-    parallel = n > BLOCK and os.environ.get("NUMBA_DISABLE_JIT", "0") != "1"
+    parallel = n > BLOCK and not JIT_DISABLED
     kernel = free_flight_parallel if parallel else free_flight_serial
     kernel(state, p_out, v_out, steps, factors, method == "euler", flight_constants(params))
     return p_out.reshape(shape), v_out.reshape(shape)
@@ -449,7 +449,7 @@ def fly(
     oi = np.zeros((n, N_OUT_INT), dtype=np.int32)
     rec = np.zeros((n, max(n_record, 0), 3))
     if parallel is None:
-        parallel = n > BLOCK and os.environ.get("NUMBA_DISABLE_JIT", "0") != "1"
+        parallel = n > BLOCK and not JIT_DISABLED
     kernel = fly_parallel if parallel else fly_serial
     kernel(state, consts, bool(stop_on_table), float(dt), n_steps, int(n_record), ob, oi, rec)
     status = oi[:, OI_STATUS].astype(np.int8)
