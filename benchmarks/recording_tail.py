@@ -60,10 +60,9 @@ from spinback.calibrate import calibrate, load_datasets, split_alternating
 from spinback.calibrate.lead import RECORDED_NOISE, evaluation_frame, recording_name
 from spinback.control.estimate import RECORDED_SPIN_RANGE, fit_flight_state, positions_at
 from spinback.data import Trajectory, find_bounces
+from spinback.data.segment import per_frame_displacement
 from spinback.physics import BallParams
 
-#: samples of the running median of the displacement per frame (as frame_steps)
-MEDIAN_WINDOW = 9
 #: steps at the end of a recording counted as its last part for the frame-count statistics
 LAST_STEPS = 25
 #: frames from a whole count beyond which a step's count is called ambiguous
@@ -107,14 +106,20 @@ def tail_residuals(
 
 def count_ambiguity(trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     """Per step of a recording without time stamps: how far its |Δp| is from a whole number of
-    frames (in frames), and the frames it was given."""
+    frames (in frames, against :func:`~spinback.data.segment.per_frame_displacement`), and the
+    frames it was given."""
     assert trajectory.nominal_dt is not None
     steps = np.rint(np.diff(trajectory.t) / trajectory.nominal_dt)
     ds = np.linalg.norm(np.diff(trajectory.positions, axis=0), axis=1)
-    half = MEDIAN_WINDOW // 2
-    padded = np.pad(ds / steps, half, mode="edge")
-    per_frame = np.median(np.lib.stride_tricks.sliding_window_view(padded, MEDIAN_WINDOW), axis=1)
-    return np.abs(ds / per_frame - steps), steps
+    return np.abs(ds / per_frame_displacement(ds, steps) - steps), steps
+
+
+def ambiguous_before(trajectory: Trajectory, gap: np.ndarray, k: int, lead: float) -> bool:
+    """Whether a step of the ``lead`` s before frame ``k`` is more than :data:`AMBIGUOUS`
+    frames from its count (``gap``: :func:`count_ambiguity`'s first array)."""
+    t = trajectory.t
+    span = (t[1:] <= t[k]) & (t[1:] > t[k] - lead)
+    return bool(np.any(gap[span] > AMBIGUOUS))
 
 
 def _model_fit(
@@ -142,13 +147,17 @@ def model_through_end(name: str, recordings: list[Trajectory], span: float) -> N
         if seg.size < 8:
             continue
         t, p = tr.t[seg], tr.positions[seg]
-        at_clock.append(_model_fit(t, p, params)[1])
-        by_clock = [_model_fit(t, p, params, c) for c in CLOCK_FACTORS]
+        as_recorded = _model_fit(t, p, params)  # factor 1 of both searches
+        at_clock.append(as_recorded[1])
+        by_clock = [as_recorded if c == 1.0 else _model_fit(t, p, params, c) for c in CLOCK_FACTORS]
         i = int(np.argmin([rms for rms, _ in by_clock]))
         own_clock.append(by_clock[i][1])
         clocks.append(float(CLOCK_FACTORS[i]))
         by_drag = [
-            _model_fit(t, p, dataclasses.replace(params, C_d=params.C_d * f)) for f in DRAG_FACTORS
+            as_recorded
+            if f == 1.0
+            else _model_fit(t, p, dataclasses.replace(params, C_d=params.C_d * f))
+            for f in DRAG_FACTORS
         ]
         j = int(np.argmin([rms for rms, _ in by_drag]))
         own_drag.append(by_drag[j][1])
@@ -175,15 +184,6 @@ def model_through_end(name: str, recordings: list[Trajectory], span: float) -> N
     )
 
 
-def ambiguous_before_end(trajectory: Trajectory, lead: float) -> bool:
-    """Whether a recording without time stamps has a step more than :data:`AMBIGUOUS` frames
-    from its count in the ``lead`` s before its evaluation frame."""
-    gap, _ = count_ambiguity(trajectory)
-    k = evaluation_frame(trajectory)
-    span = (trajectory.t[1:] <= trajectory.t[k]) & (trajectory.t[1:] > trajectory.t[k] - lead)
-    return bool(np.any(gap[span] > AMBIGUOUS))
-
-
 def split_replay(path: Path, recordings: list[Trajectory], lead: float) -> None:
     """The ``--replay`` section (module docstring)."""
     by_name = {recording_name(tr): tr for tr in recordings if tr.nominal_dt is not None}
@@ -191,7 +191,9 @@ def split_replay(path: Path, recordings: list[Trajectory], lead: float) -> None:
     for record in json.loads(path.read_text())["recordings"]:
         tr = by_name.get(record["name"])
         if tr is not None and record["error_m"] is not None:
-            parts[ambiguous_before_end(tr, lead)].append(float(record["error_m"]))
+            gap, _ = count_ambiguity(tr)
+            ambiguous = ambiguous_before(tr, gap, evaluation_frame(tr), lead)
+            parts[ambiguous].append(float(record["error_m"]))
     if not parts[False] and not parts[True]:
         print(f"{path}: no scored recording of these data sets without time stamps")
         return
@@ -260,9 +262,10 @@ def main() -> None:
         crossed, speeds = 0, []
         for tr in untimed:
             gap, steps = count_ambiguity(tr)
-            crossed += ambiguous_before_end(tr, args.lead)
+            k = evaluation_frame(tr)
+            crossed += ambiguous_before(tr, gap, k, args.lead)
             if tr.velocities is not None:
-                speeds.append(float(np.linalg.norm(tr.velocities[evaluation_frame(tr)])))
+                speeds.append(float(np.linalg.norm(tr.velocities[k])))
             m = steps.size
             cuts = (slice(0, int(0.4 * m)), slice(int(0.4 * m), m - LAST_STEPS))
             for (off, big), sl in zip(

@@ -17,13 +17,13 @@ user's ``NUMBA_THREADING_LAYER`` still wins.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 __all__ = ["JIT_DISABLED", "jit_disabled", "njit", "prange"]
 
 
-def jit_disabled(environ: dict[str, str] | os._Environ[str] = os.environ) -> bool:
+def jit_disabled(environ: Mapping[str, str] = os.environ) -> bool:
     """Whether numba would run its kernels interpreted: ``NUMBA_DISABLE_JIT`` is a non-zero
     integer (numba ignores a value that is not an integer, with a warning)."""
     value = environ.get("NUMBA_DISABLE_JIT", "0")

@@ -418,8 +418,9 @@ def select_model(
         raise ValueError(f"task must be one of {TASKS}, got {task!r}")
     if task == "lead" and not (math.isfinite(lead) and lead >= 0):
         raise ValueError(f"lead must be seconds >= 0, got {lead!r}")
-    # Imported here, not at the top: `spinback predict` imports this module, not the controller.
-    from spinback.calibrate.lead import replay_one
+    if task == "lead":
+        # Imported here: `spinback predict` and the bounce task need no controller.
+        from spinback.calibrate.lead import replay_one
 
     names = list(names or DEFAULT_MODELS)
     fit, tune = tuning_split(recordings)
@@ -642,8 +643,10 @@ def _predict_split(
         if method == "per_class" and per_class is None:
             continue
         for raw, tr, truth in scored:
-            if (clock := clock_of(method)) is not chosen:
-                tr = _rescaled(raw, clock)
+            if (clock := clock_of(method)) is not chosen and (
+                on_clock := _rescaled(raw, clock)
+            ) is not tr:  # the same object: a recording with timestamps, nothing to redo
+                tr = on_clock
                 # The same bounce, its time on this clock (a clock factor of a few per cent
                 # cannot move it across find_bounces' speed threshold).
                 truth = _truth(tr, tr.t[points - 1], r) or truth

@@ -172,9 +172,9 @@ def _choose(
 
 def _print_models(choice: ModelChoice, cals: dict[str, Calibration], chosen: str) -> None:
     what = (
-        "first-bounce error"
-        if choice.lead_s is None
-        else f"error {1000 * choice.lead_s:.0f} ms ahead (replay)"
+        f"error {1000 * choice.lead_s:.0f} ms ahead (replay)"
+        if choice.task == "lead" and choice.lead_s is not None
+        else "first-bounce error"
     )
     table = Table(
         title=f"candidate models: held-out {what} ({choice.n_tune} recordings, "

@@ -39,6 +39,7 @@ from spinback.data.segment import (
     find_bounces,
     frame_steps,
     jump_index,
+    per_frame_displacement,
     split_at_bounces,
 )
 from spinback.data.trajectory import WORLD, BallStates, DataError, FrameTransform, Trajectory
@@ -69,6 +70,7 @@ __all__ = [
     "mcap_point_topics",
     "mpi_ballgun_frame",
     "mpi_launcher_frame",
+    "per_frame_displacement",
     "read_csv",
     "read_deepmind_states",
     "read_frame",

@@ -22,6 +22,7 @@ __all__ = [
     "find_bounces",
     "frame_steps",
     "jump_index",
+    "per_frame_displacement",
     "split_at_bounces",
 ]
 
@@ -133,12 +134,30 @@ def frame_steps(
         return np.zeros(0, dtype=np.int64)
     speed = np.linalg.norm(0.5 * (v[1:] + v[:-1]), axis=1)
     steps = np.maximum(1, np.rint(ds / np.maximum(speed, 1e-6) / frame_period)).astype(np.int64)
-    half = window // 2
     for _ in range(iterations):
-        padded = np.pad(ds / steps, half, mode="edge")
-        smooth = np.median(np.lib.stride_tricks.sliding_window_view(padded, window), axis=1)
+        smooth = per_frame_displacement(ds, steps, window=window)
         steps = np.maximum(1, np.rint(ds / np.maximum(smooth, 1e-9))).astype(np.int64)
     return steps
+
+
+def per_frame_displacement(
+    step_lengths: ArrayLike, steps: ArrayLike, *, window: int = 9
+) -> FloatArray:
+    """m, per step of a recording: the running median (over ``window`` steps, the ends
+    repeated) of the step's length |Δp| divided by its frame count: the displacement per
+    camera frame that :func:`frame_steps` rounds each step's count by.
+
+    Args:
+        step_lengths: (T − 1,) m, |Δp| of each step.
+        steps: (T − 1,) frames per step.
+        window: steps in the running median.
+
+    Returns:
+        (T − 1,) m.
+    """
+    per = np.asarray(step_lengths, dtype=np.float64) / np.asarray(steps, dtype=np.float64)
+    padded = np.pad(per, window // 2, mode="edge")
+    return np.median(np.lib.stride_tricks.sliding_window_view(padded, window), axis=1)
 
 
 def _polyfit(t: FloatArray, p: FloatArray, t0: float) -> FloatArray:
